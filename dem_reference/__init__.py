@@ -1,0 +1,63 @@
+"""dem_reference: a small LAMMPS DEM of the paper's system, and its bundled dataset.
+
+Decks are generated from typed parameters; every stage (bed, gravity change, cohesion,
+impact, plate drag, tensile test) is a checkpoint in a cache outside the work tree. The
+bundled tables live in `dem_reference/data/`; `drft dem reference` regenerates them.
+"""
+
+from ._engine import DemError, lammps_version, load_lammps, run_deck
+from ._params import (
+    BedSpec,
+    ImpactSpec,
+    Numerics,
+    PlateSpec,
+    TensileSpec,
+    burns_time_step,
+    hertz_collision_time,
+    stable_hash,
+    time_step,
+)
+from ._pipeline import (
+    Stage,
+    add_cohesion,
+    cache_root,
+    change_gravity,
+    local_surface,
+    run_impact,
+    run_plate,
+    run_tensile,
+    settle_bed,
+    surface_profile,
+)
+from ._reference import DATA_DIR, REFERENCE_PLAN, ReferencePlan, export_reference, run_reference
+
+__all__ = [
+    "BedSpec",
+    "DATA_DIR",
+    "DemError",
+    "ImpactSpec",
+    "Numerics",
+    "PlateSpec",
+    "REFERENCE_PLAN",
+    "ReferencePlan",
+    "Stage",
+    "TensileSpec",
+    "add_cohesion",
+    "burns_time_step",
+    "cache_root",
+    "change_gravity",
+    "export_reference",
+    "hertz_collision_time",
+    "lammps_version",
+    "load_lammps",
+    "local_surface",
+    "run_deck",
+    "run_impact",
+    "run_plate",
+    "run_reference",
+    "run_tensile",
+    "settle_bed",
+    "stable_hash",
+    "surface_profile",
+    "time_step",
+]

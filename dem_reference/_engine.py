@@ -1,0 +1,149 @@
+"""Loading LAMMPS from the PyPI wheels and running decks in a worker process.
+
+`liblammps.so` from the `lammps` wheel finds `libmpi.so.12` from the `mpich` wheel only if
+that library is loaded first (notes section 5), so every entry point goes through
+`load_lammps`. Decks run in a child process (`python -m dem_reference._worker`), optionally
+under the wheel's `mpirun`: a LAMMPS error then cannot take the calling Python down, and
+its message comes back as a `DemError`.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import importlib.metadata
+import os
+import re
+import shutil
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+__all__ = ["DemError", "load_lammps", "lammps_version", "run_deck"]
+
+_LOADED = False
+
+
+class DemError(RuntimeError):
+    """A LAMMPS run failed; the message carries LAMMPS's own error text."""
+
+
+def _mpich_library() -> str:
+    try:
+        files = importlib.metadata.files("mpich") or []
+    except importlib.metadata.PackageNotFoundError:
+        raise DemError(
+            "the DEM needs the PyPI wheels 'lammps' and 'mpich': pip install '.[dem]'"
+        ) from None
+    for f in files:
+        if str(f).endswith("libmpi.so.12"):
+            return str(f.locate())
+    raise DemError("the mpich wheel has no libmpi.so.12")
+
+
+def load_lammps():
+    """Return the `lammps.lammps` class, loading the MPI library it needs first."""
+    global _LOADED
+    if not _LOADED:
+        ctypes.CDLL(_mpich_library(), mode=ctypes.RTLD_GLOBAL)
+        _LOADED = True
+    try:
+        from lammps import lammps
+    except ImportError:
+        raise DemError(
+            "the DEM needs the PyPI wheels 'lammps' and 'mpich': pip install '.[dem]'"
+        ) from None
+    return lammps
+
+
+def lammps_version() -> str:
+    """The installed LAMMPS version (wheel version and library date)."""
+    lmp = load_lammps()(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
+    try:
+        return f"{importlib.metadata.version('lammps')} ({lmp.version()})"
+    finally:
+        lmp.close()
+
+
+def _mpirun() -> str:
+    here = Path(sys.executable).parent / "mpirun"
+    found = str(here) if here.exists() else shutil.which("mpirun")
+    if not found:
+        raise DemError("ranks > 1 needs the mpich wheel's mpirun on PATH")
+    return found
+
+
+_STEP_LINE = re.compile(r"^\s*(\d+)\s")
+
+
+def run_deck(
+    deck: Path,
+    *,
+    ranks: int = 1,
+    total_steps: int | None = None,
+    progress: Callable[[int], None] | None = None,
+    poll_s: float = 1.0,
+) -> None:
+    """Run a LAMMPS input file in a worker process, in the deck's folder.
+
+    Arguments:
+        deck: the input file; its log goes to `deck.with_suffix('.log')`.
+        ranks: MPI ranks (the deck itself sets `processors * 1 1`).
+        total_steps: expected number of steps, for progress only.
+        progress: called with the latest thermo step read from the log.
+        poll_s: how often the log is read for progress [s].
+
+    Raises:
+        DemError: LAMMPS stopped with an error; the message is LAMMPS's.
+    """
+    if ranks < 1:
+        raise DemError(f"ranks = {ranks!r} is invalid; accepted: integer >= 1")
+    deck = Path(deck).resolve()
+    log = deck.with_suffix(".log")
+    cmd = [sys.executable, "-m", "dem_reference._worker", str(deck), str(log)]
+    if ranks > 1:
+        cmd = [_mpirun(), "-np", str(ranks), *cmd]
+    env = dict(os.environ)
+    root = str(Path(__file__).resolve().parent.parent)
+    env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
+    # Keep BLAS/OpenMP threads off the cores the MPI ranks use.
+    env.setdefault("OMP_NUM_THREADS", "1")
+    err_path = deck.with_suffix(".stderr")
+    with open(err_path, "w") as err:
+        proc = subprocess.Popen(cmd, cwd=deck.parent, stdout=subprocess.DEVNULL, stderr=err, env=env)
+        try:
+            while proc.poll() is None:
+                time.sleep(poll_s)
+                if progress is not None and log.exists():
+                    step = _last_step(log)
+                    if step is not None:
+                        progress(step)
+        except BaseException:
+            proc.terminate()
+            try:
+                proc.wait(10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+            raise
+    if proc.returncode != 0:
+        message = err_path.read_text(errors="replace").strip()
+        lammps_lines = [ln for ln in message.splitlines() if "ERROR" in ln]
+        text = lammps_lines[0] if lammps_lines else (message.splitlines() or ["?"])[-1]
+        raise DemError(f"LAMMPS run {deck.name} failed (exit {proc.returncode}): {text}")
+
+
+def _last_step(log: Path) -> int | None:
+    try:
+        with open(log, "rb") as fh:
+            fh.seek(0, 2)
+            size = fh.tell()
+            fh.seek(max(0, size - 4096))
+            tail = fh.read().decode(errors="replace").splitlines()
+    except OSError:
+        return None
+    for line in reversed(tail):
+        m = _STEP_LINE.match(line)
+        if m:
+            return int(m.group(1))
+    return None

@@ -1,0 +1,92 @@
+"""drft: Dynamic Resistive Force Theory for oblique disc impacts into granular media.
+
+The public surface of the reduced-order solver. Pure numerics: arrays and small modules in,
+arrays and small modules out; files, tables and figures live in `analysis`.
+
+Units are SI everywhere (m, s, kg, Pa, N/m^3); forces are per unit out-of-plane length.
+"""
+
+import jax as _jax
+
+# The solver's tolerances (rtol 1e-6, atol 1e-8 on O(1) dimensionless states) and the
+# gravity-collapse tests (1e-9) are meaningless in float32: drft computes in float64.
+_jax.config.update("jax_enable_x64", True)
+
+from ._alpha import LI2013_COEFFICIENTS, li2013_generic, li2013_plate_drag_generic
+from ._errors import ParameterError
+from ._model import ALPHA_MODELS, PAPER_ALPHA_X, Impactor, Medium, SolverSettings, default_zeta
+from ._outcome import OUTCOMES, OutcomeThresholds, classify
+from ._presets import (
+    EARTH_GRAVITY,
+    GRAIN_DENSITY,
+    GRAVITY,
+    IMPACTOR_RADIUS,
+    PACKING_FRACTION,
+    PAPER_GAMMA_S,
+    PAPER_MATERIAL,
+    PAPER_SIGMA_LISTED,
+    GrainMaterial,
+    bond,
+    froude,
+    froude_scaled_speed,
+    gamma_s_from_bond,
+    resolve_gravity,
+    speed_from_froude,
+    tensile_strength_fit,
+    traction_bond,
+    traction_from_bond,
+)
+from ._simulate import BatchResult, Trajectory, drft_contact, simulate, simulate_batch
+from ._solver import STATUS, Coefficients, coefficients, initial_state, make_solver, tractions
+from ._sweep import PAPER_ANGLES, PAPER_SPEEDS, SweepResult, sweep
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "ALPHA_MODELS",
+    "BatchResult",
+    "Coefficients",
+    "EARTH_GRAVITY",
+    "GRAIN_DENSITY",
+    "GRAVITY",
+    "GrainMaterial",
+    "IMPACTOR_RADIUS",
+    "Impactor",
+    "LI2013_COEFFICIENTS",
+    "Medium",
+    "OUTCOMES",
+    "OutcomeThresholds",
+    "PACKING_FRACTION",
+    "PAPER_ALPHA_X",
+    "PAPER_ANGLES",
+    "PAPER_GAMMA_S",
+    "PAPER_MATERIAL",
+    "PAPER_SIGMA_LISTED",
+    "PAPER_SPEEDS",
+    "ParameterError",
+    "STATUS",
+    "SolverSettings",
+    "SweepResult",
+    "Trajectory",
+    "bond",
+    "classify",
+    "coefficients",
+    "default_zeta",
+    "drft_contact",
+    "froude",
+    "froude_scaled_speed",
+    "gamma_s_from_bond",
+    "initial_state",
+    "li2013_generic",
+    "li2013_plate_drag_generic",
+    "make_solver",
+    "resolve_gravity",
+    "simulate",
+    "simulate_batch",
+    "speed_from_froude",
+    "sweep",
+    "tensile_strength_fit",
+    "traction_bond",
+    "traction_from_bond",
+    "tractions",
+]

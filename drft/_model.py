@@ -1,0 +1,140 @@
+"""Parameter modules of the DRFT model: the impactor, the medium and solver settings."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import equinox as eqx
+
+from ._alpha import li2013_plate_drag_generic
+from ._errors import ParameterError, check_positive, check_range
+from ._presets import GRAIN_DENSITY, IMPACTOR_RADIUS, PACKING_FRACTION
+
+__all__ = ["Impactor", "Medium", "SolverSettings", "PAPER_ALPHA_X", "default_zeta", "ALPHA_MODELS"]
+
+#: The paper's Earth, cohesionless alpha_x of a vertical plate (Table alpha_lambda) [N/m^3].
+PAPER_ALPHA_X: float = 1.12e6
+ALPHA_MODELS = ("li2013", "normal")
+
+
+def default_zeta(alpha_model: str) -> float:
+    """zeta [N/m^3, at Earth gravity] giving a vertical plate the paper's alpha_x = 1.12 N/cm^3.
+
+    For `li2013` that is 1.12e6 / alpha_x_generic(pi/2, 0); for `normal` (traction zeta |z|
+    along -n) it is 1.12e6 itself.
+    """
+    if alpha_model == "li2013":
+        return PAPER_ALPHA_X / li2013_plate_drag_generic()
+    if alpha_model == "normal":
+        return PAPER_ALPHA_X
+    raise ParameterError("alpha_model", alpha_model, f"one of {ALPHA_MODELS} or a callable (with zeta)")
+
+
+class Impactor(eqx.Module):
+    """The rigid disc.
+
+    Attributes:
+        radius: a [m] (default 7.58 mm).
+        density: [kg/m^3]; mass per unit length m = density pi a^2, inertia m a^2 / 2.
+    """
+
+    radius: float = IMPACTOR_RADIUS
+    density: float = GRAIN_DENSITY
+
+    def __check_init__(self):
+        check_positive("radius", self.radius, "m")
+        check_positive("density", self.density, "kg/m^3")
+
+    @property
+    def mass(self) -> float:
+        """Mass per unit out-of-plane length [kg/m]."""
+        return self.density * math.pi * self.radius**2
+
+
+class Medium(eqx.Module):
+    """The granular half-space of the DRFT model.
+
+    Attributes:
+        grain_density: grain material density [kg/m^3].
+        packing: packing fraction; rho_c = packing x grain_density [-], in (0, 1).
+        lam: lambda, the inertial (dynamic) shape factor [-].
+        cohesion: cohesive traction c on leading submerged elements [Pa].
+        alpha_model: `li2013`, `normal`, or a callable (beta, gamma) -> (alpha_x, alpha_z)
+            giving a dimensionless shape (same conventions as `li2013_generic`).
+        zeta: scale of alpha at Earth gravity [N/m^3]; alpha = zeta (g / 9.81) x shape.
+            None: `default_zeta(alpha_model)` (required for a callable).
+    """
+
+    grain_density: float = GRAIN_DENSITY
+    packing: float = PACKING_FRACTION
+    lam: float = 0.9
+    cohesion: float = 0.0
+    alpha_model: str | Callable = eqx.field(default="li2013", static=True)
+    zeta: float | None = None
+
+    def __check_init__(self):
+        check_positive("grain_density", self.grain_density, "kg/m^3")
+        check_range("packing", self.packing, 0.0, 1.0, lo_open=True, hi_open=True)
+        check_range("lam", self.lam, 0.0, math.inf, hi_open=True)
+        check_range("cohesion", self.cohesion, 0.0, math.inf, hi_open=True, unit="Pa")
+        if not callable(self.alpha_model) and self.alpha_model not in ALPHA_MODELS:
+            raise ParameterError("alpha_model", self.alpha_model, f"one of {ALPHA_MODELS} or a callable")
+        if self.zeta is not None:
+            check_range("zeta", self.zeta, 0.0, math.inf, hi_open=True, unit="N/m^3")
+        elif callable(self.alpha_model):
+            raise ParameterError("zeta", None, "a number >= 0 N/m^3 when alpha_model is a callable")
+
+    @property
+    def critical_density(self) -> float:
+        """rho_c = packing x grain density [kg/m^3]."""
+        return self.packing * self.grain_density
+
+    @property
+    def zeta_value(self) -> float:
+        """zeta actually used [N/m^3 at Earth gravity]."""
+        return default_zeta(self.alpha_model) if self.zeta is None else float(self.zeta)
+
+
+class SolverSettings(eqx.Module):
+    """Numerical settings, all dimensionless (lengths / a, time / sqrt(a/g)).
+
+    Attributes:
+        n_gauss: Gauss-Legendre nodes on each wetted leading arc.
+        rtol, atol: adaptive step tolerances (Tsit5, PID controller).
+        t_max: longest simulated time [sqrt(a/g)].
+        max_steps: solver step limit; a trajectory that reaches it is `unresolved`.
+        n_save: number of saved samples, uniformly over [0, t_max].
+        rest_speed: terminal event when the disc's speed falls below this [sqrt(g a)] while
+            its lowest point is below the surface.
+        escape_height: terminal event when the disc's lowest point is this far above the
+            surface [a] and rising.
+        cohesion_depth: depth over which the cohesive traction ramps from 0 to c [a]
+            (regularisation of the step at the free surface; 0 = the exact step).
+    """
+
+    n_gauss: int = eqx.field(default=8, static=True)
+    rtol: float = 1e-6
+    atol: float = 1e-8
+    t_max: float = 40.0
+    max_steps: int = eqx.field(default=10000, static=True)
+    n_save: int = eqx.field(default=201, static=True)
+    rest_speed: float = 2e-3
+    escape_height: float = 1.0
+    cohesion_depth: float = 1e-2
+
+    def __check_init__(self):
+        if not (isinstance(self.n_gauss, int) and self.n_gauss >= 1):
+            raise ParameterError("n_gauss", self.n_gauss, "integer >= 1")
+        check_positive("rtol", self.rtol)
+        check_positive("atol", self.atol)
+        check_positive("t_max", self.t_max)
+        if not (isinstance(self.max_steps, int) and self.max_steps >= 1):
+            raise ParameterError("max_steps", self.max_steps, "integer >= 1")
+        if not (isinstance(self.n_save, int) and self.n_save >= 2):
+            raise ParameterError("n_save", self.n_save, "integer >= 2")
+        check_positive("rest_speed", self.rest_speed)
+        check_positive("escape_height", self.escape_height)
+        check_range("cohesion_depth", self.cohesion_depth, 0.0, 1.0)
+
+

@@ -1,0 +1,173 @@
+"""The one home of gravity presets, the paper's material and the dimensionless groups.
+
+Every layer (solver, DEM decks, analysis, CLI) takes gravities, materials, Froude and Bond
+numbers from here.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ._errors import ParameterError, check_positive, check_range
+
+__all__ = [
+    "GRAVITY",
+    "EARTH_GRAVITY",
+    "IMPACTOR_RADIUS",
+    "GRAIN_DENSITY",
+    "PACKING_FRACTION",
+    "GrainMaterial",
+    "PAPER_MATERIAL",
+    "resolve_gravity",
+    "froude",
+    "speed_from_froude",
+    "bond",
+    "gamma_s_from_bond",
+    "froude_scaled_speed",
+    "PAPER_GAMMA_S",
+    "PAPER_SIGMA_LISTED",
+    "tensile_strength_fit",
+    "traction_bond",
+    "traction_from_bond",
+]
+
+#: Gravity presets [m/s^2] (paper Table gravity).
+GRAVITY: dict[str, float] = {"earth": 9.81, "moon": 1.625, "bennu": 6.27e-5}
+EARTH_GRAVITY: float = GRAVITY["earth"]
+#: Impactor disc radius a [m].
+IMPACTOR_RADIUS: float = 7.58e-3
+#: Grain (and impactor) material density [kg/m^3].
+GRAIN_DENSITY: float = 2600.0
+#: Packing fraction used for the critical density rho_c = phi rho_grain [-].
+PACKING_FRACTION: float = 0.82
+
+
+@dataclass(frozen=True)
+class GrainMaterial:
+    """Grain material of paper Table grain_mat_prop and Eq. 1.
+
+    Attributes:
+        youngs_modulus: E [Pa].
+        poisson: Poisson ratio nu [-].
+        density: grain density [kg/m^3].
+        friction: Coulomb friction coefficient [-].
+        eta_n0: mass-velocity normal damping coefficient [1/s].
+        restitution_nominal: restitution the paper's table lists [-]; the contact law with
+            eta_n0 = 500 1/s does not give it (notes section 4 item 6).
+    """
+
+    youngs_modulus: float = 64e9
+    poisson: float = 0.2
+    density: float = GRAIN_DENSITY
+    friction: float = 0.84
+    eta_n0: float = 500.0
+    restitution_nominal: float = 0.66
+
+    def __post_init__(self) -> None:
+        check_positive("youngs_modulus", self.youngs_modulus, "Pa")
+        check_range("poisson", self.poisson, -1.0, 0.5, lo_open=True, hi_open=True)
+        check_positive("density", self.density, "kg/m^3")
+        check_range("friction", self.friction, 0.0, 1e4)
+        check_range("eta_n0", self.eta_n0, 0.0, math.inf, hi_open=True, unit="1/s")
+
+    @property
+    def shear_modulus(self) -> float:
+        """G = E / (2 (1 + nu)) [Pa]."""
+        return self.youngs_modulus / (2.0 * (1.0 + self.poisson))
+
+    @property
+    def effective_modulus(self) -> float:
+        """E_eff of two grains of this material, ((1-nu^2)/E * 2)^-1 [Pa]."""
+        return 1.0 / (2.0 * (1.0 - self.poisson**2) / self.youngs_modulus)
+
+
+PAPER_MATERIAL = GrainMaterial()
+
+
+def resolve_gravity(value: str | float) -> float:
+    """Gravity [m/s^2] from a preset name (`earth`, `moon`, `bennu`) or a positive number.
+
+    Raises:
+        ParameterError: unknown name, or not a finite positive number.
+    """
+    if isinstance(value, str):
+        key = value.strip().lower()
+        if key in GRAVITY:
+            return GRAVITY[key]
+        try:
+            number = float(key)
+        except ValueError:
+            raise ParameterError(
+                "gravity", value, f"one of {sorted(GRAVITY)} or a number > 0 m/s^2"
+            ) from None
+        return check_positive("gravity", number, "m/s^2")
+    return check_positive("gravity", value, "m/s^2")
+
+
+def froude(speed: float, g: float, a: float = IMPACTOR_RADIUS) -> float:
+    """Froude number Fr = v / sqrt(g a) [-] (speed in m/s, g in m/s^2, a in m)."""
+    return speed / math.sqrt(g * a)
+
+
+def speed_from_froude(fr: float, g: float, a: float = IMPACTOR_RADIUS) -> float:
+    """Impact speed v = Fr sqrt(g a) [m/s]."""
+    return fr * math.sqrt(g * a)
+
+
+def froude_scaled_speed(speed_earth: float, g: float) -> float:
+    """The paper's v* = v sqrt(g*/g_E) [m/s] for an Earth speed `speed_earth` [m/s]."""
+    return speed_earth * math.sqrt(g / EARTH_GRAVITY)
+
+
+def bond(
+    gamma_s: float, g: float, a: float = IMPACTOR_RADIUS, rho: float = GRAIN_DENSITY
+) -> float:
+    """Bond number Bo = rho g a^2 / gamma_s [-]; infinite for gamma_s = 0 [J/m^2]."""
+    if gamma_s == 0:
+        return math.inf
+    return rho * g * a**2 / gamma_s
+
+
+def gamma_s_from_bond(
+    bo: float, g: float, a: float = IMPACTOR_RADIUS, rho: float = GRAIN_DENSITY
+) -> float:
+    """Surface energy density gamma_s = rho g a^2 / Bo [J/m^2]; 0 for Bo = inf."""
+    if math.isinf(bo):
+        return 0.0
+    check_positive("bond", bo)
+    return rho * g * a**2 / bo
+
+
+#: The paper's surface energy densities [J/m^2].
+PAPER_GAMMA_S: tuple[float, ...] = (0.0, 0.1, 0.2, 1.0)
+#: The paper's listed tensile strengths for PAPER_GAMMA_S [Pa]; they disagree with its own
+#: fit except at 1.0 J/m^2 (notes section 4 item 1).
+PAPER_SIGMA_LISTED: tuple[float, ...] = (0.0, 0.0133, 0.1319, 26.9339)
+
+
+def tensile_strength_fit(gamma_s: float) -> float:
+    """The paper's fit log10 sigma = 1.4354 log10 gamma_s + 1.4303 [Pa], gamma_s [J/m^2]."""
+    if gamma_s == 0:
+        return 0.0
+    check_positive("gamma_s", gamma_s, "J/m^2")
+    return 10.0 ** (1.4354 * math.log10(gamma_s) + 1.4303)
+
+
+def traction_bond(cohesion: float, g: float, a: float = IMPACTOR_RADIUS, rho: float = GRAIN_DENSITY) -> float:
+    """Bond number of a DRFT cohesive traction, Bo_c = rho g a / c [-] (infinite for c = 0 Pa).
+
+    It is the group that the DRFT equations contain (disc weight per area over the
+    cohesive traction); the paper's Bo = rho g a^2 / gamma_s is the DEM's.
+    """
+    if cohesion == 0:
+        return math.inf
+    return rho * g * a / cohesion
+
+
+def traction_from_bond(bo: float, g: float, a: float = IMPACTOR_RADIUS, rho: float = GRAIN_DENSITY) -> float:
+    """Cohesive traction c = rho g a / Bo_c [Pa] (0 for Bo_c = inf)."""
+    if math.isinf(bo):
+        return 0.0
+    check_positive("bond", bo)
+    return rho * g * a / bo

@@ -1,0 +1,16 @@
+import jax
+import pytest
+
+jax.config.update("jax_enable_x64", True)
+jax.config.update("jax_numpy_dtype_promotion", "strict")
+
+
+def pytest_collection_modifyitems(config, items):
+    # Fail loudly rather than run in float32 if something switched x64 off.
+    assert jax.config.jax_enable_x64
+
+
+@pytest.fixture(autouse=True)
+def _x64():
+    assert jax.config.jax_enable_x64
+    yield

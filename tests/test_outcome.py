@@ -1,0 +1,76 @@
+"""The shared classifier on constructed trajectories (lengths in units of a = 1 m, g = 1)."""
+
+import numpy as np
+import pytest
+
+import drft
+
+T = drft.OutcomeThresholds()
+
+
+def run(x, bottom, contact, u=None, w=None, **kw):
+    n = len(x)
+    u = np.zeros(n) if u is None else u
+    w = np.zeros(n) if w is None else w
+    return drft.classify(np.asarray(x, float), np.asarray(bottom, float), contact, u, w, radius=1.0, g=1.0, **kw)
+
+
+def test_full_stop_inside_crater():
+    x = np.linspace(0, 3, 50)
+    assert run(x, -0.3 * np.ones(50), np.ones(50, bool)) == "full-stop"
+
+
+def test_roll_out_beyond_crater_in_contact():
+    x = np.linspace(0, 6, 50)
+    assert run(x, -0.05 * np.ones(50), np.ones(50, bool)) == "roll-out"
+    # Still rolling at the end but already out of the crater: roll-out all the same.
+    u = np.full(50, 0.5)
+    assert run(x, -0.05 * np.ones(50), np.ones(50, bool), u=u) == "roll-out"
+
+
+def test_ricochet_leaves_without_landing():
+    x = np.linspace(0, 3, 60)
+    bottom = np.r_[np.full(20, 0.5), np.linspace(0.0, -0.2, 10), np.linspace(-0.2, 2.0, 30)]
+    contact = bottom < 0
+    w = np.r_[np.full(30, -1.0), np.full(30, 1.0)]
+    assert run(x, bottom, contact, w=w) == "ricochet"
+
+
+def test_hop_back_into_crater_is_not_ricochet():
+    x = np.r_[np.linspace(0, 1, 20), np.linspace(1, 2, 20), np.full(20, 2.0)]
+    bottom = np.r_[np.full(20, -0.2), np.linspace(0.0, 0.8, 10), np.linspace(0.8, 0.0, 10), np.full(20, -0.2)]
+    contact = bottom < 0
+    assert run(x, bottom, contact) == "full-stop"
+    # The same hop landing beyond the crater is a ricochet.
+    assert run(x * 4, bottom, contact) == "ricochet"
+
+
+def test_threshold_edges_are_named_parameters():
+    x = np.linspace(0, 4.5, 50)
+    assert run(x, -0.1 * np.ones(50), np.ones(50, bool)) == "roll-out"
+    assert run(x, -0.1 * np.ones(50), np.ones(50, bool), thresholds=drft.OutcomeThresholds(crater_length=5.0)) == "full-stop"
+
+
+@pytest.mark.parametrize(
+    "case",
+    ["no contact", "moving in crater", "solver stopped"],
+)
+def test_unresolved(case):
+    x = np.linspace(0, 2, 30)
+    if case == "no contact":
+        assert run(x, np.ones(30), np.zeros(30, bool)) == "unresolved"
+    elif case == "moving in crater":
+        assert run(x, -0.1 * np.ones(30), np.ones(30, bool), u=np.full(30, 1.0)) == "unresolved"
+    else:
+        assert run(x, -0.1 * np.ones(30), np.ones(30, bool), finished=False) == "unresolved"
+
+
+def test_nan_padding_is_ignored():
+    x = np.r_[np.linspace(0, 3, 30), np.full(5, np.nan)]
+    b = np.r_[np.full(30, -0.2), np.full(5, np.nan)]
+    assert run(x, b, np.ones(35, bool)) == "full-stop"
+
+
+def test_thresholds_are_validated():
+    with pytest.raises(drft.ParameterError, match="crater_length"):
+        drft.OutcomeThresholds(crater_length=0.0)
