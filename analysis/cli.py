@@ -156,6 +156,14 @@ def _sweep(args) -> int:
     return 0
 
 
+def _dem_error():
+    try:
+        from dem_reference import DemError
+    except ImportError:  # pragma: no cover - dem_reference ships with drft
+        return ()
+    return DemError
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code (0 ok, 1 failed computation, 2 bad input)."""
     from drft import ParameterError
@@ -178,7 +186,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ParameterError as exc:
         print(f"drft: error: {exc}", file=sys.stderr)
         return 2
-    except cli_more.FailedComputation as exc:
+    except (cli_more.FailedComputation, _dem_error()) as exc:
         print(f"drft: failed: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:

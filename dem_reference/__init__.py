@@ -29,6 +29,7 @@ from ._pipeline import (
     settle_bed,
     surface_profile,
 )
+from ._summary import impact_outcome, load_reference, reference_summary
 from ._reference import DATA_DIR, REFERENCE_PLAN, ReferencePlan, export_reference, run_reference
 
 __all__ = [
@@ -48,6 +49,9 @@ __all__ = [
     "change_gravity",
     "export_reference",
     "hertz_collision_time",
+    "impact_outcome",
+    "load_reference",
+    "reference_summary",
     "lammps_version",
     "load_lammps",
     "local_surface",

@@ -183,18 +183,23 @@ class PlateSpec:
 class TensileSpec:
     """Tensile test: the top layer pulled up at constant speed, the bottom fixed.
 
+    The DMT pull-off acts only while grains overlap (overlaps are ~0.1 um at Earth
+    gravity), so bonds fail within a fraction of a micrometre of pulling: the test pulls
+    a few tens of micrometres and samples every step, or the peak is averaged away.
+
     Attributes:
-        speed: pulling speed [m/s] (paper 0.3 mm/s; faster here to fit the budget).
+        speed: pulling speed [m/s] (paper 0.3 mm/s; faster here, still far below any
+            grain-scale inertial speed).
         layer: thickness of the pulled top layer (paper 38 mm) [m]; capped at half the
             bed depth.
         distance: pulling distance [m].
-        samples: number of output rows [-].
+        samples: most output rows; with fewer steps than this every step is written.
     """
 
     speed: float = 5e-3
     layer: float = 0.038
-    distance: float = 2e-3
-    samples: int = 200
+    distance: float = 2e-5
+    samples: int = 4000
 
     def __post_init__(self) -> None:
         check_positive("speed", self.speed, "m/s")

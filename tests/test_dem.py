@@ -1,0 +1,110 @@
+"""The DEM: contact law against paper Eq. 1, and tiny end-to-end runs of every pipeline path."""
+
+import json
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import dem_reference as dem
+from dem_reference._contact import lammps_normal_force, measure_restitution, paper_normal_force
+
+pytestmark = pytest.mark.dem
+
+
+@pytest.mark.parametrize("gamma_s", [0.0, 0.2, 15640.0])
+@pytest.mark.parametrize("overlap", [1e-7, 3e-6, 2e-5])
+@pytest.mark.parametrize("speed", [0.0, 0.01, 1.5])
+def test_two_grain_normal_force_is_paper_eq1(gamma_s, overlap, speed):
+    got = lammps_normal_force(0.96e-3, 1.44e-3, overlap, speed, gamma_s)
+    want = paper_normal_force(0.96e-3, 1.44e-3, overlap, speed, gamma_s)
+    assert got == pytest.approx(want, rel=1e-9)
+
+
+def test_restitution_is_not_the_tables_066():
+    e = measure_restitution(1.0)
+    assert 0.9 < e < 1.0  # notes section 4 item 6: eta_n0 = 500 1/s is far too weak for 0.66
+
+
+def test_burns_time_step_is_about_a_microsecond():
+    assert dem.burns_time_step(0.96e-3) == pytest.approx(1.04e-6, rel=0.01)
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    root = tmp_path_factory.mktemp("cache")
+    bed = dem.BedSpec(n_grains=120, width=0.04, fixed_layer=2.5e-3)
+    num = dem.Numerics(ranks=1)
+    earth = dem.settle_bed(bed, num, g=9.81, root=root)
+    return root, bed, num, earth
+
+
+def test_bed_settles_with_packing_and_surface(tiny):
+    root, bed, num, earth = tiny
+    i = earth.info
+    assert i["n_grains"] == 120
+    assert 0.6 < i["packing_fraction"] < 0.9
+    assert i["ke_ratio_final"] < 10 * bed.ke_ratio
+    assert (earth.path / "in.lammps").read_text().startswith("# drft DEM stage: settle")
+    # A completed stage is found again, not recomputed.
+    again = dem.settle_bed(bed, num, g=9.81, root=root)
+    assert again.key == earth.key and again.info["date"] == i["date"]
+
+
+def test_gravity_cohesion_impact_plate_tensile(tiny):
+    root, bed, num, earth = tiny
+    moon = dem.change_gravity(earth, bed, num, g=1.625, ramp_time=0.02, root=root)
+    assert moon.g == 1.625 and moon.info["g_from"] == 9.81
+    coh = dem.add_cohesion(earth, bed, num, gamma_s=1.0, root=root)
+    assert coh.gamma_s == 1.0
+    spec = dem.ImpactSpec(speed=1.5, angle_deg=30.0, location=0.3, t_max=0.6)
+    imp = dem.run_impact(earth, bed, num, spec, root=root)
+    traj = pd.read_csv(imp.path / "trajectory.csv")
+    assert list(traj.columns) == ["t", "x", "z", "phi", "u", "w", "omega", "contacts", "fx", "fz"]
+    assert traj["t"].iloc[0] == 0 and traj["u"].iloc[0] == pytest.approx(1.5 * math.cos(math.radians(30)))
+    # Released just above the surface with the velocity of the paper's 2 cm free fall.
+    w_expected = -math.sqrt((1.5 * math.sin(math.radians(30))) ** 2 + 2 * 9.81 * (0.02 - spec.release_gap))
+    assert traj["w"].iloc[0] == pytest.approx(w_expected, rel=1e-9)
+    assert traj["z"].iloc[0] >= spec.radius + spec.release_gap - 1e-12
+    assert traj["contacts"].max() > 0
+    plate = dem.run_plate(earth, bed, num, dem.PlateSpec(speed=0.2, height=0.01, distance=0.002, samples=20),
+                          root=root)
+    p = pd.read_csv(plate.path / "plate.csv")
+    assert (p["fx"].mean()) < 0  # the bed resists the plate's +x motion
+    ten = dem.run_tensile(coh, bed, num, dem.TensileSpec(speed=0.01, distance=5e-6), root=root)
+    t = pd.read_csv(ten.path / "tensile.csv")
+    # Cohesion holds the layer: the bed pulls it down (positive resistance) before the bonds fail.
+    assert ten.info["peak_force"] > 0 and t["force"].iloc[0] < ten.info["peak_force"]
+
+
+def test_lammps_error_becomes_dem_error_and_no_stage_looks_complete(tiny, tmp_path):
+    root, bed, num, earth = tiny
+    deck = tmp_path / "bad.lammps"
+    deck.write_text("units si\nthis_is_not_a_command 1 2 3\n")
+    with pytest.raises(dem.DemError, match="Unknown command"):
+        dem.run_deck(deck)
+    # A plate too deep for the bed fails before LAMMPS, and leaves no stage folder.
+    with pytest.raises(dem.DemError, match="below the mobile bed"):
+        dem.run_plate(earth, bed, num, dem.PlateSpec(speed=0.1, height=0.2), root=root)
+    assert all((p / "stage.json").exists() for p in root.iterdir() if not p.name.startswith("."))
+
+
+def test_busy_bed_refuses_impact(tiny):
+    root, bed, num, earth = tiny
+    busy = dem.Stage(earth.kind, earth.key, earth.path, {**earth.info, "ke_per_grain": 1.0})
+    with pytest.raises(dem.DemError, match="not at rest"):
+        dem.run_impact(busy, bed, num, dem.ImpactSpec(speed=1.0, angle_deg=30.0), root=root)
+
+
+def test_bundled_reference_tables_are_consistent():
+    data = dem.DATA_DIR
+    prov = json.loads((data / "provenance.json").read_text())
+    assert prov["command"].startswith("drft dem reference")
+    runs = pd.read_csv(data / "impact_runs.csv")
+    traj = pd.read_csv(data / "impact_trajectories.csv")
+    assert set(runs["run_id"]) == set(traj["run_id"])
+    counts = traj.groupby("run_id").size()
+    np.testing.assert_array_equal(counts.loc[runs["run_id"]].to_numpy(), runs["rows"].to_numpy())
+    beds = pd.read_csv(data / "beds.csv")
+    assert ((beds["packing_fraction"] > 0.6) & (beds["packing_fraction"] < 0.95)).all()
