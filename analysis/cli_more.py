@@ -30,6 +30,28 @@ def _positive_int(name: str):
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
     """Add the subcommands of this module to the `drft` parser."""
+    sc = sub.add_parser("scaling", help="Froude/Bond collapse: symbolic and numerical",
+                        description="Symbolic residual of the scaled equations and numerical collapse across gravities.")
+    sc.add_argument("--froude", type=float, default=8.0, help="Froude number of the numerical check (default 8)")
+    sc.add_argument("--angle", type=float, default=40.0, help="impact angle [deg] (default 40)")
+    sc.add_argument("--cohesion", type=float, default=300.0, help="Earth cohesive traction [Pa] (default 300)")
+    sc.add_argument("--json", action="store_true", help="print one JSON object")
+    mp = sub.add_parser("map", help="behaviour maps with separation lines",
+                        description="Behaviour maps over (Fr, angle), rows gravity, columns cohesion, with the "
+                                    "paper's and fitted separation lines; writes the figure and its tables.")
+    mp.add_argument("--gravity", nargs="+", default=["earth", "moon", "bennu"], help="gravities")
+    mp.add_argument("--gamma-s", nargs="+", type=float, default=[0.0, 0.1, 0.2, 1.0],
+                    help="gamma_s [J/m^2]; DRFT uses the paper's tensile fit c = sigma(gamma_s) (default paper values)")
+    mp.add_argument("--from-csv", type=Path, default=None, help="plot this map table (sweep schema) instead")
+    mp.add_argument("--out", type=Path, required=True, help="output folder")
+    mp.add_argument("--format", default="png", choices=["png", "pdf", "svg"], help="figure format (default png)")
+    ct = sub.add_parser("contours", help="trajectory contours and depth / run-out maps",
+                        description="Trajectories at Fr 25.7, 40 deg, c = 0 and 1000 Pa (Bond-scaled) at three "
+                                    "gravities in scaled coordinates; contour maps of depth and run-out.")
+    ct.add_argument("--out", type=Path, required=True, help="output folder")
+    ct.add_argument("--format", default="png", choices=["png", "pdf", "svg"], help="figure format (default png)")
+    ct.add_argument("--froude", type=float, default=25.7, help="Froude number (default 25.7)")
+    ct.add_argument("--angle", type=float, default=40.0, help="impact angle [deg] (default 40)")
     d = sub.add_parser("dem", help="the LAMMPS DEM reference", description="The bundled DEM reference.")
     dsub = d.add_subparsers(dest="dem_command", required=True, parser_class=type(d))
     r = dsub.add_parser("reference", help="regenerate the bundled reference (resumable; hours)",
@@ -97,4 +119,79 @@ def _dem(args) -> int:
     return 0
 
 
-HANDLERS: dict = {"dem": _dem}
+def _scaling(args) -> int:
+    from .scaling import scaling_report
+
+    rep = scaling_report(froude=args.froude, angle_deg=args.angle, cohesion_earth=args.cohesion)
+    if args.json:
+        print(json.dumps(rep))
+        return 0
+    print("Vertical DRFT form:", rep["equation"])
+    print("Residual of the g* equation with t* = t sqrt(g/g*), v ~ sqrt(g), alpha ~ g:")
+    print(f"  c* = c g*/g (constant Bond number): {rep['symbolic_residual']}")
+    print(f"  c* = c (cohesion not scaled):       {rep['symbolic_residual_unscaled']}")
+    print(f"  c* = c g/g* (the paper's wording):  {rep['symbolic_residual_paper_text']}")
+    print(f"  LaTeX (unscaled): {rep['symbolic_residual_unscaled_latex']}")
+    print("Per-element 2D tractions (Fx, Fz, torque), starred minus s^2 x unstarred:")
+    print(f"  scaled:   {rep['element_residual']}")
+    print(f"  unscaled: {rep['element_residual_unscaled']}")
+    print(f"Numerical (Fr {rep['froude']:g}, {rep['angle_deg']:g} deg, c = {rep['cohesion_earth']:g} Pa on Earth):")
+    print(f"  Bond-scaled c: max deviation {rep['max_deviation']:.3g} a, outcomes {rep['outcomes']}")
+    print(f"  unscaled c:    max deviation {rep['max_deviation_unscaled']:.3g} a, outcomes {rep['outcomes_unscaled']}")
+    return 0
+
+
+def _figure_out(args, name: str) -> Path:
+    args.out.mkdir(parents=True, exist_ok=True)
+    return args.out / f"{name}.{args.format}"
+
+
+def _map(args) -> int:
+    import pandas as pd
+
+    import drft
+
+    from ._io import save_figure, write_csv
+    from .figures import behaviour_maps
+    from .separation import published_lines_on_grid
+    from .tables import SWEEP_UNITS, run_sweep
+
+    if args.from_csv is not None:
+        df = pd.read_csv(args.from_csv)
+    else:
+        cohesions = [drft.tensile_strength_fit(g) for g in args.gamma_s]
+        df = run_sweep(args.gravity, cohesions, progress=True)
+    fig = behaviour_maps(df)
+    path = save_figure(fig, _figure_out(args, "behaviour_maps"), dpi=150)
+    write_csv(args.out / "behaviour_maps.csv", df, SWEEP_UNITS)
+    write_csv(args.out / "separation_fits.csv", pd.DataFrame(fig.fits))
+    speeds = sorted(df["speed"].unique())
+    lines = [published_lines_on_grid(float(m["g"].iloc[0]), float(gs), m["speed"].unique(), m["angle_deg"].unique())
+             for (grav, gs), m in df.groupby(["gravity", "gamma_s"])]
+    write_csv(args.out / "published_lines.csv", pd.DataFrame(lines))
+    print(f"figure {path}; tables in {args.out} ({len(df)} cases, {len(speeds)} speeds)")
+    for row in lines:
+        print(f"  g {row['g']:g} gamma_s {row['gamma_s']:.3g}: pi5 {row['pi5_min']:.3g}..{row['pi5_max']:.3g}; "
+              f"published lines real on {100 * row['fraction_real_rc']:.0f}% (rc) / "
+              f"{100 * row['fraction_real_ro']:.0f}% (ro) of the speeds")
+    return 0
+
+
+def _contours(args) -> int:
+    from ._io import save_figure, write_csv
+    from .figures import depth_runout_maps, trajectory_contours
+    from .tables import SWEEP_UNITS, run_sweep
+
+    fig = trajectory_contours(froude=args.froude, angle_deg=args.angle)
+    p1 = save_figure(fig, _figure_out(args, "trajectory_contours"), dpi=150)
+    write_csv(args.out / "trajectory_contours.csv", fig.table,
+              {"cohesion_earth": "Pa", "t_scaled": "sqrt(a/g)", "x_scaled": "a", "z_scaled": "a"})
+    df = run_sweep(["earth"], [0.0, 1000.0], progress=True)
+    fig2 = depth_runout_maps(df)
+    p2 = save_figure(fig2, _figure_out(args, "depth_runout"), dpi=150)
+    write_csv(args.out / "depth_runout.csv", df, SWEEP_UNITS)
+    print(f"figures {p1}, {p2}; tables in {args.out}")
+    return 0
+
+
+HANDLERS: dict = {"dem": _dem, "scaling": _scaling, "map": _map, "contours": _contours}

@@ -18,6 +18,7 @@ SWEEP_UNITS = {
     "froude": "-",
     "angle_deg": "deg",
     "cohesion": "Pa",
+    "gamma_s": "J/m^2 (paper tensile fit sigma(gamma_s) = cohesion)",
     "bond": "- (rho g a / c)",
     "outcome": "",
     "status": "",
@@ -25,6 +26,7 @@ SWEEP_UNITS = {
     "max_depth": "m",
     "x_final": "m",
     "z_final": "m",
+    "runout": "m (final centre x minus x at first contact)",
     "n_steps": "-",
 }
 
@@ -51,6 +53,7 @@ def sweep_frame(result: drft.SweepResult) -> pd.DataFrame:
             "froude": result.froude,
             "angle_deg": result.angle_deg,
             "cohesion": result.cohesion,
+            "gamma_s": [drft.gamma_s_from_tensile_strength(c) for c in result.cohesion],
             "bond": [drft.traction_bond(c, g, result.radius) for c, g in zip(result.cohesion, result.g, strict=True)],
             "outcome": result.outcome.astype(str),
             "status": result.status.astype(str),
@@ -58,6 +61,7 @@ def sweep_frame(result: drft.SweepResult) -> pd.DataFrame:
             "max_depth": result.max_depth,
             "x_final": result.x_final,
             "z_final": result.z_final,
+            "runout": result.x_final - result.x_contact,
             "n_steps": result.n_steps,
         }
     )

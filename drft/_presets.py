@@ -28,6 +28,7 @@ __all__ = [
     "PAPER_GAMMA_S",
     "PAPER_SIGMA_LISTED",
     "tensile_strength_fit",
+    "gamma_s_from_tensile_strength",
     "traction_bond",
     "traction_from_bond",
 ]
@@ -171,3 +172,14 @@ def traction_from_bond(bo: float, g: float, a: float = IMPACTOR_RADIUS, rho: flo
         return 0.0
     check_positive("bond", bo)
     return rho * g * a / bo
+
+
+def gamma_s_from_tensile_strength(sigma: float) -> float:
+    """Inverse of `tensile_strength_fit`: the gamma_s [J/m^2] whose fitted sigma is `sigma` [Pa].
+
+    Used to place a DRFT cohesive traction c on the paper's gamma_s axis (c = sigma).
+    """
+    if sigma == 0:
+        return 0.0
+    check_positive("sigma", sigma, "Pa")
+    return 10.0 ** ((math.log10(sigma) - 1.4303) / 1.4354)

@@ -12,7 +12,7 @@ from ._errors import ParameterError, check_range
 from ._model import Impactor, Medium, SolverSettings
 from ._outcome import OutcomeThresholds
 from ._presets import EARTH_GRAVITY, froude_scaled_speed, resolve_gravity
-from ._simulate import BatchResult, _to_si, classify_drft, simulate_batch
+from ._simulate import BatchResult, _to_si, classify_drft, drft_contact, simulate_batch
 from ._solver import STATUS, Coefficients, coefficients, initial_state
 
 __all__ = ["PAPER_SPEEDS", "PAPER_ANGLES", "SweepResult", "sweep"]
@@ -28,7 +28,8 @@ class SweepResult(eqx.Module):
 
     Attributes:
         g [m/s^2], speed [m/s], froude [-], angle_deg [deg], cohesion [Pa], outcome,
-        status, t_end [s], max_depth [m], x_final [m], z_final [m], n_steps; and `batch`,
+        status, t_end [s], max_depth [m], x_final [m], z_final [m], x_contact [m] (centre
+        at the first sample in contact), n_steps; and `batch`,
         the dimensionless trajectories.
     """
 
@@ -43,6 +44,7 @@ class SweepResult(eqx.Module):
     max_depth: np.ndarray
     x_final: np.ndarray
     z_final: np.ndarray
+    x_contact: np.ndarray
     n_steps: np.ndarray
     radius: float
     batch: BatchResult
@@ -96,7 +98,7 @@ def sweep(
                            order=order, progress=progress)
     a = impactor.radius
     n = len(rows)
-    out = {key: np.empty(n) for key in ("t_end", "max_depth", "x_final", "z_final")}
+    out = {key: np.empty(n) for key in ("t_end", "max_depth", "x_final", "z_final", "x_contact")}
     outcome = np.empty(n, dtype=object)
     status = np.empty(n, dtype=object)
     for i, (g, *_rest) in enumerate(rows):
@@ -106,6 +108,8 @@ def sweep(
         out["t_end"][i] = t[-1]
         out["max_depth"][i] = max(0.0, float(np.max(a - state[:, 1])))
         out["x_final"][i], out["z_final"][i] = state[-1, 0], state[-1, 1]
+        touched = drft_contact(state, wetted, a)
+        out["x_contact"][i] = state[int(np.argmax(touched)), 0] if touched.any() else np.nan
     return SweepResult(
         g=arr[:, 0], speed=arr[:, 1], froude=arr[:, 1] / np.sqrt(arr[:, 0] * a), angle_deg=arr[:, 2],
         cohesion=arr[:, 3], outcome=outcome, status=status, n_steps=batch.n_steps, radius=a, batch=batch, **out,
