@@ -1,0 +1,114 @@
+"""Command-line contracts, through `main([...])`."""
+
+import json
+
+import pandas as pd
+import pytest
+
+import drft
+from analysis.cli import main
+
+
+def test_simulate_json_and_csv(tmp_path, capsys):
+    out = tmp_path / "traj.csv"
+    assert main(["simulate", "--gravity", "moon", "--froude", "5.5", "--angle", "20", "--out", str(out), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert {"outcome", "t_end", "max_depth"} <= set(info)
+    assert info["outcome"] in drft.OUTCOMES
+    df = pd.read_csv(out)
+    assert list(df.columns) == ["t", "x", "z", "phi", "u", "w", "omega"]
+    assert df["t"].iloc[0] == 0.0
+    assert df["z"].iloc[0] == pytest.approx(drft.IMPACTOR_RADIUS + 0.02)
+    assert info["max_depth"] == pytest.approx(max(0.0, (drft.IMPACTOR_RADIUS - df["z"]).max()), rel=1e-9)
+    assert info["t_end"] == pytest.approx(df["t"].iloc[-1])
+    units = json.loads((tmp_path / "traj.csv.units.json").read_text())
+    assert units["t"] == "s" and units["omega"] == "rad/s"
+
+
+def test_simulate_text_summary(capsys):
+    assert main(["simulate", "--speed", "2", "--angle", "45", "--cohesion", "10", "--alpha-model", "normal"]) == 0
+    text = capsys.readouterr().out
+    assert "outcome" in text and "max depth" in text and "final" in text
+
+
+def test_bond_sets_cohesion(capsys):
+    assert main(["simulate", "--gravity", "bennu", "--froude", "5", "--angle", "30", "--bond", "2.0", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["cohesion"] == pytest.approx(drft.traction_from_bond(2.0, drft.GRAVITY["bennu"]))
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["simulate", "--speed", "1", "--angle", "95"], "angle_deg = 95.0"),
+        (["simulate", "--speed", "1", "--angle", "0"], "angle_deg = 0.0"),
+        (["simulate", "--speed", "-1", "--angle", "30"], "speed = -1.0"),
+        (["simulate", "--speed", "nan", "--angle", "30"], "speed = nan"),
+        (["simulate", "--speed", "inf", "--angle", "30"], "speed = inf"),
+        (["simulate", "--gravity", "mars", "--speed", "1", "--angle", "30"], "gravity = 'mars'"),
+        (["simulate", "--gravity", "0", "--speed", "1", "--angle", "30"], "gravity = 0.0"),
+        (["simulate", "--speed", "1", "--angle", "30", "--packing", "1.2"], "packing = 1.2"),
+        (["simulate", "--speed", "1", "--angle", "30", "--packing", "0"], "packing = 0.0"),
+        (["simulate", "--speed", "1", "--angle", "30", "--radius", "-0.01"], "radius = -0.01"),
+        (["simulate", "--speed", "1", "--angle", "30", "--density", "0"], "density = 0.0"),
+        (["simulate", "--speed", "1", "--angle", "30", "--cohesion", "1", "--bond", "2"], "not allowed with"),
+        (["simulate", "--speed", "1", "--froude", "2", "--angle", "30"], "not allowed with"),
+        (["simulate", "--speed", "1", "--angle", "30", "--cohesion", "-5"], "cohesion = -5.0"),
+        (["simulate", "--angle", "30"], "required"),
+    ],
+)
+def test_bad_input_is_one_line_exit_2(argv, needle, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert needle in err
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
+
+
+def test_help_everywhere(capsys):
+    for argv in (["--help"], ["simulate", "--help"], ["sweep", "--help"], ["scaling", "--help"], ["map", "--help"],
+                 ["contours", "--help"], ["dem", "--help"], ["dem", "reference", "--help"], ["dem", "summary", "--help"]):
+        assert main(argv) == 0
+        assert "usage" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_sweep_writes_the_grid(tmp_path, capsys):
+    out = tmp_path / "map.csv"
+    assert main(["sweep", "--gravity", "earth", "--cohesion", "0", "--out", str(out), "--no-progress"]) == 0
+    df = pd.read_csv(out)
+    assert len(df) == 143
+    assert {"g", "speed", "froude", "angle_deg", "cohesion", "outcome"} <= set(df.columns)
+    assert set(df["outcome"]) <= set(drft.OUTCOMES)
+
+
+def test_scaling_json(capsys):
+    assert main(["scaling", "--json", "--froude", "6", "--angle", "35", "--cohesion", "100"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["symbolic_residual"] == "0"
+    assert rep["symbolic_residual_unscaled"] != "0"
+    assert rep["max_deviation"] < 1e-5 < 0.1 < rep["max_deviation_unscaled"]
+
+
+@pytest.mark.slow
+def test_map_from_csv_and_contours(tmp_path, capsys):
+    res = drft.sweep(["earth"], [0.0], speeds_earth=(1.0, 3.0, 5.0, 7.0), angles_deg=(20.0, 40.0, 60.0))
+    from analysis.tables import sweep_frame
+
+    table = tmp_path / "in.csv"
+    sweep_frame(res).to_csv(table, index=False)
+    assert main(["map", "--from-csv", str(table), "--out", str(tmp_path / "m"), "--format", "svg"]) == 0
+    assert (tmp_path / "m" / "behaviour_maps.svg").exists()
+    assert (tmp_path / "m" / "published_lines.csv").exists()
+
+
+def test_dem_summary_json(capsys):
+    assert main(["dem", "summary", "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["impacts"] and {"g", "bond", "gamma_s", "location", "outcome", "rows"} <= set(s["impacts"][0])
+    assert all("packing_fraction" in b for b in s["beds"])
+    assert 0.9 < s["restitution"]["1"] < 1.0
+
+
+def test_dem_reference_bad_ranks(capsys):
+    assert main(["dem", "reference", "--ranks", "0"]) == 2
+    assert "ranks = 0" in capsys.readouterr().err
