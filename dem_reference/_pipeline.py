@@ -482,7 +482,7 @@ def run_impact(
     numerics: Numerics,
     spec: ImpactSpec,
     *,
-    ke_limit: float = 0.01,
+    ke_limit: float = 0.02,
     root: Path | None = None,
     progress: Progress | None = None,
 ) -> Stage:

@@ -116,7 +116,10 @@ def _wetted_leading_arc(z, u, w, nodes, weights):
     submerged arc is centre +- half with centre in [0, 2 pi); its copy shifted by -2 pi can
     reach into [0, pi] as well, the copy shifted by +2 pi never can. So at most two pieces.
     """
-    half = jnp.arccos(jnp.clip(z, -1.0, 1.0))
+    # Double `where` keeps reverse-mode gradients finite when the disc is out of the medium
+    # (arccos has an infinite slope at +-1).
+    inside = jnp.abs(z) < 1.0
+    half = jnp.where(inside, jnp.arccos(jnp.where(inside, z, 0.0)), jnp.where(z >= 1.0, 0.0, jnp.pi))
     # Direction of motion; at exactly zero speed any direction will do (rest is an event).
     speed2 = u * u + w * w
     safe = speed2 > 0
@@ -182,8 +185,8 @@ def tractions(y, k: Coefficients, alpha_model: str | Callable, n_gauss: int, coh
         # Mirror motion towards -x; beta = s + pi/2 (mod pi), gamma = angle of v below the
         # horizontal, both from cos/sin without inverse trigonometry.
         mirror = jnp.where(vx < 0, -1.0, 1.0)
-        vmag = jnp.sqrt(vx * vx + vz * vz)
-        vmag = jnp.where(vmag > 0, vmag, 1.0)
+        v2 = vx * vx + vz * vz
+        vmag = jnp.sqrt(jnp.where(v2 > 0, v2, 1.0))
         cos_g, sin_g = jnp.abs(vx) / vmag, -vz / vmag
         cos_2b, sin_2b = -(cs * cs - sn * sn), -mirror * 2.0 * sn * cs
         if alpha_model == "li2013":

@@ -1,0 +1,47 @@
+"""Differentiable calibration: gradients through diffrax, and recovery of known coefficients."""
+
+import jax
+import jax.numpy as jnp
+import pytest
+
+import drft
+from analysis.calibration import TargetTrajectory, calibrate, residuals
+
+
+@pytest.fixture(scope="module")
+def target():
+    imp, med = drft.Impactor(), drft.Medium(cohesion=20.0)
+    tr = drft.simulate(speed=3.0, angle_deg=35.0, medium=med, start="contact",
+                       settings=drft.SolverSettings(n_save=401, t_max=20))
+    n = 40
+    tg = TargetTrajectory.from_table(tr.t[:n], tr.state[:n, 0], tr.state[:n, 1], tr.state[:n, 3], tr.state[:n, 4],
+                                     radius=tr.radius, g=tr.g)
+    return tg, drft.coefficients(imp, med, tr.g)
+
+
+@pytest.mark.slow
+def test_gradient_matches_finite_differences(target):
+    tg, k = target
+    short = TargetTrajectory(tg.t[:12], tg.xz[:12], tg.y0)
+    p = jnp.log(jnp.array([k.k_alpha, k.k_lam, k.k_coh])) + 0.1
+
+    def loss(q):
+        return jnp.sum(residuals(q, [short], rtol=1e-12, atol=1e-14) ** 2)
+
+    grad = jax.grad(loss)(p)
+    eps = 1e-5
+    for i, e in enumerate(jnp.eye(3)):
+        fd = (loss(p + eps * e) - loss(p - eps * e)) / (2 * eps)
+        assert float(grad[i]) == pytest.approx(float(fd), rel=1e-5)
+
+
+@pytest.mark.slow
+def test_recovers_known_coefficients(target):
+    tg, k = target
+    k0 = drft.Coefficients(k.k_alpha * 1.5, k.k_lam * 0.6, k.k_coh * 2)
+    fit = calibrate([tg], k0, max_steps=40)
+    assert fit["converged"]
+    assert fit["k_alpha"] == pytest.approx(float(k.k_alpha), rel=1e-3)
+    assert fit["k_lam"] == pytest.approx(float(k.k_lam), rel=1e-3)
+    assert fit["k_coh"] == pytest.approx(float(k.k_coh), rel=2e-2)
+    assert fit["rms"] < 1e-5

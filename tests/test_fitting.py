@@ -1,0 +1,53 @@
+"""alpha / lambda from plate records and sigma tables: recovery of known coefficients."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import drft
+from analysis.fitting import PAPER_ALPHA_LAMBDA, fit_plate, steady_mean, tensile_table
+
+
+def _synthetic(alpha_x, alpha_z, lam, rho_c, speeds, depth=0.0145, height=0.025, noise=0.0, seed=0):
+    rng = np.random.default_rng(seed)
+    runs, recs = [], []
+    for i, v in enumerate(speeds):
+        rid = f"p{i}"
+        runs.append({"run_id": rid, "speed": v, "height": height})
+        n = 200
+        sx = alpha_x * depth + lam * rho_c * v**2
+        fx = -sx * height * (1 + noise * rng.standard_normal(n))
+        fz = alpha_z * depth * height * (1 + noise * rng.standard_normal(n))
+        recs.append(pd.DataFrame({"run_id": rid, "depth_centroid": depth, "fx": fx, "fz": fz}))
+    return pd.DataFrame(runs), pd.concat(recs)
+
+
+def test_recovers_alpha_and_lambda_exactly_without_noise():
+    runs, recs = _synthetic(1.12e6, -4.75e4, 0.92, 2132.0, [0.02, 0.2, 0.5, 1.0])
+    fit = fit_plate(runs, recs, rho_c=2132.0, qs_speed=0.02)
+    # The quasi-static run carries lambda rho v^2 too; at 2 cm/s it is 4e-5 of alpha z.
+    assert fit["alpha_x"] == pytest.approx(1.12e6 + 0.92 * 2132 * 0.02**2 / 0.0145, rel=1e-12)
+    assert fit["alpha_z"] == pytest.approx(-4.75e4, rel=1e-12)
+    assert fit["lambda"] == pytest.approx(0.92, rel=1e-3)
+    assert fit["zeta_li2013"] == pytest.approx(fit["alpha_x"] / 0.370, rel=1e-12)
+
+
+def test_noise_gives_honest_errors():
+    runs, recs = _synthetic(2.0e5, 1e4, 0.7, 2000.0, [0.01, 0.3, 0.6, 1.2], noise=0.05, seed=3)
+    fit = fit_plate(runs, recs, rho_c=2000.0)
+    assert abs(fit["alpha_x"] - 2.0e5) < 4 * fit["alpha_x_err"] + 1e-9
+    assert abs(fit["lambda"] - 0.7) < 4 * fit["lambda_err"]
+    assert fit["lambda_err"] > 0
+
+
+def test_steady_mean_needs_data():
+    with pytest.raises(drft.ParameterError, match="record length"):
+        steady_mean(np.ones(5))
+
+
+def test_tensile_table_puts_paper_values_beside():
+    t = tensile_table(pd.DataFrame({"gravity": ["earth", "earth"], "gamma_s": [0.1, 1.0], "peak_stress": [3.0, 40.0]}))
+    assert t["sigma_paper_fit"].iloc[0] == pytest.approx(0.988, rel=1e-3)
+    assert t["sigma_paper_listed"].iloc[0] == 0.0133
+    assert t["sigma_paper_fit"].iloc[1] == pytest.approx(26.93, rel=1e-3)
+    assert len(PAPER_ALPHA_LAMBDA) == 4
