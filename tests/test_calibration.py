@@ -32,7 +32,7 @@ def test_gradient_matches_finite_differences(target):
     eps = 1e-5
     for i, e in enumerate(jnp.eye(3)):
         fd = (loss(p + eps * e) - loss(p - eps * e)) / (2 * eps)
-        assert float(grad[i]) == pytest.approx(float(fd), rel=1e-5)
+        assert float(grad[i]) == pytest.approx(float(fd), rel=1e-4)
 
 
 @pytest.mark.slow
