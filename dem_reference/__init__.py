@@ -29,8 +29,8 @@ from ._pipeline import (
     settle_bed,
     surface_profile,
 )
-from ._summary import impact_outcome, load_reference, reference_summary
 from ._reference import DATA_DIR, REFERENCE_PLAN, ReferencePlan, export_reference, run_reference
+from ._summary import impact_outcome, load_reference, reference_summary
 
 __all__ = [
     "BedSpec",

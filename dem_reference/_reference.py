@@ -58,6 +58,8 @@ class ReferencePlan:
             and 10 s; shorter here, the beds then relax to a kinetic-energy threshold).
         plate_earth, plate_bennu: (gamma_s [J/m^2], speeds [m/s], distance [m]) per series.
         tensile: (gravity name, gamma_s [J/m^2]) of the tensile tests.
+        t_max: longest impact run per gravity, in sqrt(a/g) (Bennu is capped lower: its
+            time unit is 11 s, 2.2e6 steps of 5 us, about 10 to 30 minutes of 2 cores each).
     """
 
     bed: BedSpec = field(default_factory=BedSpec)
@@ -74,6 +76,7 @@ class ReferencePlan:
         ("bennu", 0.0, (0.51e-3, 2.53e-3, 25.3e-3), 0.003),
         ("bennu", 0.2, (0.51e-3, 2.53e-3, 25.3e-3), 0.003),
     )
+    t_max: tuple[tuple[str, float], ...] = (("earth", 5.0), ("moon", 5.0), ("bennu", 3.0))
     tensile: tuple[tuple[str, float], ...] = (
         ("earth", 0.1),
         ("earth", 1.0),
@@ -122,13 +125,14 @@ class _Runner:
 
 
 def _tasks(plan: ReferencePlan, r: _Runner) -> Iterator[tuple[str, Callable[[], Stage]]]:
-    cases = [(None, 0.0)] + [(gb, gb) for gb in plan.bennu_gamma_s]
+    cases = (0.0, *plan.bennu_gamma_s)
 
     def impact(gravity: str, bennu_gamma: float, loc: float) -> Callable[[], Stage]:
         def go() -> Stage:
             g = GRAVITY[gravity]
             gs = plan.gamma_s(gravity, bennu_gamma)
-            spec = ImpactSpec(speed=speed_from_froude(plan.froude, g), angle_deg=plan.angle_deg, location=loc)
+            spec = ImpactSpec(speed=speed_from_froude(plan.froude, g), angle_deg=plan.angle_deg, location=loc,
+                              t_max=dict(plan.t_max)[gravity])
             return run_impact(r.bed(gravity, gs), plan.bed, plan.numerics, spec, root=r.root, progress=r.progress)
         return go
 
@@ -136,23 +140,34 @@ def _tasks(plan: ReferencePlan, r: _Runner) -> Iterator[tuple[str, Callable[[], 
         yield f"bed {gravity}", lambda gravity=gravity: r.base(gravity)
     loc0 = plan.locations[0]
     for gravity in ("earth", "moon"):
-        for _, gb in cases:
+        for gb in cases:
             yield f"impact {gravity} bennu-gamma {gb} loc {loc0}", impact(gravity, gb, loc0)
-    for gb in (plan.bennu_gamma_s[0], 0.0, *plan.bennu_gamma_s[1:]):
+
+    def tensile(gravity: str, gs: float) -> Callable[[], Stage]:
+        def go() -> Stage:
+            return run_tensile(r.bed(gravity, gs), plan.bed, plan.numerics, TensileSpec(), root=r.root,
+                               progress=r.progress)
+        return go
+
+    def plate(gravity: str, gs: float, v: float, dist: float) -> Callable[[], Stage]:
+        def go() -> Stage:
+            spec = PlateSpec(speed=v, distance=dist)
+            return run_plate(r.bed(gravity, gs), plan.bed, plan.numerics, spec, root=r.root, progress=r.progress)
+        return go
+
+    # Bennu impacts cost tens of minutes each: the key case first, cheap tensile tests between.
+    first, *rest_gammas = plan.bennu_gamma_s
+    yield f"impact bennu gamma {first} loc {loc0}", impact("bennu", first, loc0)
+    for gravity, gs in plan.tensile:
+        yield f"tensile {gravity} gamma {gs}", tensile(gravity, gs)
+    for gb in (0.0, *rest_gammas):
         yield f"impact bennu gamma {gb} loc {loc0}", impact("bennu", gb, loc0)
     for gravity, gs, speeds, dist in plan.plates:
         for v in speeds:
-            def plate(gravity=gravity, gs=gs, v=v, dist=dist) -> Stage:
-                spec = PlateSpec(speed=v, distance=dist)
-                return run_plate(r.bed(gravity, gs), plan.bed, plan.numerics, spec, root=r.root, progress=r.progress)
-            yield f"plate {gravity} gamma {gs} v {v}", plate
-    for gravity, gs in plan.tensile:
-        def tensile(gravity=gravity, gs=gs) -> Stage:
-            return run_tensile(r.bed(gravity, gs), plan.bed, plan.numerics, TensileSpec(), root=r.root, progress=r.progress)
-        yield f"tensile {gravity} gamma {gs}", tensile
+            yield f"plate {gravity} gamma {gs} v {v}", plate(gravity, gs, v, dist)
     for loc in plan.locations[1:]:
         for gravity in ("earth", "moon", "bennu"):
-            for _, gb in cases:
+            for gb in cases:
                 yield f"impact {gravity} bennu-gamma {gb} loc {loc}", impact(gravity, gb, loc)
 
 

@@ -119,7 +119,7 @@ def test_trajectory_contours_collapse_in_scaled_coordinates():
     fig = trajectory_contours(cohesions_earth=(0.0, 1000.0))
     assert len(fig.axes) == 2
     tab = fig.table
-    for c, sub in tab.groupby("cohesion_earth"):
+    for _, sub in tab.groupby("cohesion_earth"):
         e = sub[sub["gravity"] == "earth"]
         b = sub[sub["gravity"] == "bennu"]
         n = min(len(e), len(b)) - 1
