@@ -52,6 +52,19 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     ct.add_argument("--format", default="png", choices=["png", "pdf", "svg"], help="figure format (default png)")
     ct.add_argument("--froude", type=float, default=25.7, help="Froude number (default 25.7)")
     ct.add_argument("--angle", type=float, default=40.0, help="impact angle [deg] (default 40)")
+    rp = sub.add_parser("reproduce", help="the study: figures, tables and report.md",
+                        description="Reproduce the paper's claims from the bundled DEM reference and fresh DRFT runs.")
+    rp.add_argument("--quick", action="store_true", help="reduced maps, no calibration (a few minutes)")
+    rp.add_argument("--out", type=Path, default=Path("report"), help="report folder (default ./report)")
+    rp.add_argument("--format", default="png", choices=["png", "pdf", "svg"], help="figure format (default png)")
+    fp = sub.add_parser("fit", help="fit coefficients to DEM records", description="Fit DRFT coefficients.")
+    fsub = fp.add_subparsers(dest="fit_command", required=True, parser_class=type(fp))
+    pl = fsub.add_parser("plate", help="alpha and lambda from plate-drag records",
+                         description="alpha_x, alpha_z and lambda from plate runs (CSV with run_id, speed, height) "
+                                     "and records (CSV with run_id, depth_centroid, fx, fz).")
+    pl.add_argument("files", nargs=2, type=Path, metavar="FILE", help="runs.csv records.csv")
+    pl.add_argument("--rho-c", type=float, default=0.82 * 2600, help="critical density [kg/m^3] (default 2132)")
+    pl.add_argument("--json", action="store_true", help="print one JSON object")
     d = sub.add_parser("dem", help="the LAMMPS DEM reference", description="The bundled DEM reference.")
     dsub = d.add_subparsers(dest="dem_command", required=True, parser_class=type(d))
     r = dsub.add_parser("reference", help="regenerate the bundled reference (resumable; hours)",
@@ -194,4 +207,34 @@ def _contours(args) -> int:
     return 0
 
 
-HANDLERS: dict = {"dem": _dem, "scaling": _scaling, "map": _map, "contours": _contours}
+def _reproduce(args) -> int:
+    from .reproduce import reproduce
+
+    path = reproduce(args.out, quick=args.quick, fmt=args.format, log=lambda s: print(s, flush=True))
+    print(f"report: {path}")
+    return 0
+
+
+def _fit(args) -> int:
+    import pandas as pd
+
+    import drft
+
+    from .fitting import fit_plate
+
+    runs_path, rec_path = args.files
+    for p in (runs_path, rec_path):
+        if not p.exists():
+            raise drft.ParameterError("FILE", str(p), "an existing CSV file")
+    f = fit_plate(pd.read_csv(runs_path), pd.read_csv(rec_path), rho_c=drft._errors.check_positive("rho_c", args.rho_c))
+    per = f.pop("runs")
+    if args.json:
+        print(json.dumps({**f, "runs": per.to_dict("records")}))
+    else:
+        print(f"alpha_x = {f['alpha_x'] / 1e6:.4g} +- {f['alpha_x_err'] / 1e6:.2g} N/cm^3, "
+              f"alpha_z = {f['alpha_z'] / 1e6:.4g} +- {f['alpha_z_err'] / 1e6:.2g} N/cm^3, "
+              f"lambda = {f['lambda']:.4g} +- {f['lambda_err']:.2g}, zeta(li2013) = {f['zeta_li2013']:.4g} N/m^3")
+    return 0
+
+
+HANDLERS: dict = {"reproduce": _reproduce, "fit": _fit, "dem": _dem, "scaling": _scaling, "map": _map, "contours": _contours}

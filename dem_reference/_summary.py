@@ -50,7 +50,8 @@ def impact_outcome(traj: pd.DataFrame, radius: float, g: float,
     contact = (traj["contacts"].to_numpy() > 0) & (bottom < surface_contact_height)
     return classify(
         traj["x"].to_numpy(), bottom, contact,
-        traj["u"].to_numpy(), traj["w"].to_numpy(), radius=radius, g=g, thresholds=thresholds,
+        traj["u"].to_numpy(), traj["w"].to_numpy(), radius=radius, g=g, t=traj["t"].to_numpy(),
+        thresholds=thresholds,
     )
 
 

@@ -10,8 +10,9 @@ Operationally, with lengths in impactor radii a and speeds in sqrt(g a):
   `airborne_height` above the surface; an airborne phase that never lands again, or lands
   more than `crater_length` beyond x_c, is a ricochet (one that falls back into the crater
   does not count);
-- otherwise a disc whose centre ends more than `crater_length` beyond x_c while in contact
-  rolled out, and one that comes to rest (speed below `rest_speed`) within it stopped;
+- otherwise a disc whose centre ends more than `crater_length` beyond x_c rolled out (it
+  left without flying: skimming hops lower than `airborne_height` count as contact), and
+  one that comes to rest (speed below `rest_speed`) within it stopped;
 - a trajectory with no contact, one still moving inside the crater at its end, or one the
   solver did not finish is `unresolved`, never a silent outcome.
 """
@@ -40,16 +41,23 @@ class OutcomeThresholds:
         airborne_height: height of the lowest point above the surface, without contact,
             that counts as airborne [a] (DEM grains are ~0.16 a in radius).
         rest_speed: speed below which the disc is at rest [sqrt(g a)].
+        rest_window, rest_spread: a disc whose centre moved less than `rest_spread` [a]
+            (range of x and of z) over the final `rest_window` [sqrt(a/g)] is at rest too,
+            whatever its speed: a disc glued into a cohesive DEM bed vibrates in place.
     """
 
     crater_length: float = 4.0
     airborne_height: float = 0.5
     rest_speed: float = 0.05
+    rest_window: float = 1.0
+    rest_spread: float = 0.1
 
     def __post_init__(self):
         check_positive("crater_length", self.crater_length)
         check_positive("airborne_height", self.airborne_height)
         check_positive("rest_speed", self.rest_speed)
+        check_positive("rest_window", self.rest_window)
+        check_positive("rest_spread", self.rest_spread)
 
 
 def classify(
@@ -61,6 +69,7 @@ def classify(
     *,
     radius: float,
     g: float,
+    t=None,
     finished: bool = True,
     thresholds: OutcomeThresholds = OutcomeThresholds(),
 ) -> str:
@@ -73,6 +82,7 @@ def classify(
             DEM: contact count > 0).
         u, w: velocity components [m/s].
         radius: impactor radius a [m]. g: gravity [m/s^2].
+        t: sample times [s]; enables the positional rest test (`rest_window`).
         finished: False when the solver stopped before the trajectory's end (step limit).
         thresholds: the classifier's thresholds.
 
@@ -80,9 +90,10 @@ def classify(
         One of `OUTCOMES`.
     """
     x, bottom, u, w = (np.asarray(v, dtype=float) for v in (x, bottom, u, w))
+    t = np.full(len(x), np.nan) if t is None else np.asarray(t, dtype=float)
     contact = np.asarray(contact, dtype=bool)
     ok = np.isfinite(x) & np.isfinite(bottom) & np.isfinite(u) & np.isfinite(w)
-    x, bottom, contact, u, w = x[ok], bottom[ok], contact[ok], u[ok], w[ok]
+    x, bottom, contact, u, w, t = x[ok], bottom[ok], contact[ok], u[ok], w[ok], t[ok]
     if not finished or len(x) == 0 or not contact.any():
         return "unresolved"
     a = radius
@@ -103,9 +114,13 @@ def classify(
         if x[k] - x_c > crater:
             return "ricochet"
         i = k
-    if contact[-1] and x[-1] - x_c > crater:
+    if x[-1] - x_c > crater:  # out of the crater without an airborne phase
         return "roll-out"
     at_rest = math.hypot(u[-1], w[-1]) < thresholds.rest_speed * math.sqrt(g * a)
+    if not at_rest and np.isfinite(t).all() and t[-1] - t[0] >= thresholds.rest_window * math.sqrt(a / g):
+        last = t >= t[-1] - thresholds.rest_window * math.sqrt(a / g)
+        spread = max(np.ptp(x[last]), np.ptp(bottom[last]))
+        at_rest = spread < thresholds.rest_spread * a
     if at_rest:
         return "roll-out" if x[-1] - x_c > crater else "full-stop"
     return "unresolved"

@@ -85,7 +85,7 @@ def classify_drft(t, state, wetted, radius: float, g: float, status: str, thresh
     """The shared classifier applied to a DRFT trajectory."""
     return classify(
         state[:, 0], state[:, 1] - radius, drft_contact(state, wetted, radius), state[:, 3], state[:, 4],
-        radius=radius, g=g, finished=status != "max_steps", thresholds=thresholds,
+        radius=radius, g=g, t=t, finished=status != "max_steps", thresholds=thresholds,
     )
 
 

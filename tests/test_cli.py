@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -112,3 +113,35 @@ def test_dem_summary_json(capsys):
 def test_dem_reference_bad_ranks(capsys):
     assert main(["dem", "reference", "--ranks", "0"]) == 2
     assert "ranks = 0" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_reproduce_quick_end_to_end(tmp_path, capsys):
+    out = tmp_path / "report"
+    assert main(["reproduce", "--quick", "--out", str(out)]) == 0
+    report = (out / "report.md").read_text()
+    for heading in ("Froude and Bond scaling", "Behaviour maps", "DEM does not collapse", "plate drag",
+                    "tensile strength", "contradicts itself"):
+        assert heading in report
+    assert "**0**" in report  # the symbolic residual
+    for name in ("trajectory_contours", "behaviour_maps", "sigma_gamma"):
+        assert (out / f"{name}.png").exists()
+    crit = pd.read_csv(out / "critical_angles.csv")
+    assert set(crit["gravity"]) == {"earth", "bennu"}
+    outcomes = pd.read_csv(out / "dem_vs_drft_outcomes.csv")
+    assert set(outcomes["dem_outcome"]) <= set(drft.OUTCOMES)
+
+
+def test_fit_plate_cli(tmp_path, capsys):
+    runs = pd.DataFrame({"run_id": ["a", "b"], "speed": [0.01, 1.0], "height": [0.025, 0.025]})
+    recs = pd.concat([pd.DataFrame({"run_id": rid, "depth_centroid": 0.0145,
+                                    "fx": -(2e5 * 0.0145 + 0.9 * 2000 * v**2) * 0.025 * np.ones(50),
+                                    "fz": 1e3 * np.ones(50)}) for rid, v in (("a", 0.01), ("b", 1.0))])
+    runs.to_csv(tmp_path / "runs.csv", index=False)
+    recs.to_csv(tmp_path / "recs.csv", index=False)
+    assert main(["fit", "plate", str(tmp_path / "runs.csv"), str(tmp_path / "recs.csv"), "--rho-c", "2000",
+                 "--json"]) == 0
+    f = json.loads(capsys.readouterr().out)
+    assert f["lambda"] == pytest.approx(0.9, rel=1e-3)
+    assert main(["fit", "plate", str(tmp_path / "nope.csv"), str(tmp_path / "recs.csv")]) == 2
+    assert "nope.csv" in capsys.readouterr().err

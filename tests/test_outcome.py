@@ -65,6 +65,17 @@ def test_unresolved(case):
         assert run(x, -0.1 * np.ones(30), np.ones(30, bool), finished=False) == "unresolved"
 
 
+def test_vibrating_in_place_is_at_rest_when_times_are_given():
+    t = np.linspace(0, 3, 300)
+    x = 2.0 + 0.02 * np.sin(40 * t)
+    u = 0.8 * np.cos(40 * t)  # fast, but going nowhere
+    contact = np.ones(300, bool)
+    assert run(x, -0.1 * np.ones(300), contact, u=u) == "unresolved"
+    assert run(x, -0.1 * np.ones(300), contact, u=u, t=t) == "full-stop"
+    # A disc still ploughing on over the last time unit is not.
+    assert run(np.linspace(0, 3.5, 300), -0.1 * np.ones(300), contact, u=u, t=t) == "unresolved"
+
+
 def test_nan_padding_is_ignored():
     x = np.r_[np.linspace(0, 3, 30), np.full(5, np.nan)]
     b = np.r_[np.full(30, -0.2), np.full(5, np.nan)]
