@@ -9,6 +9,8 @@ at the first stage that does not exist. The cache root is `$DRFT_DEM_CACHE` or
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import json
 import math
 import os
@@ -36,6 +38,8 @@ from ._params import (
 
 __all__ = [
     "Stage",
+    "StageMissing",
+    "lookup_only",
     "cache_root",
     "settle_bed",
     "change_gravity",
@@ -48,6 +52,22 @@ __all__ = [
 ]
 
 Progress = Callable[[str, int, int], None]
+
+_LOOKUP_ONLY = contextvars.ContextVar("drft_dem_lookup_only", default=False)
+
+
+class StageMissing(LookupError):
+    """A stage is not in the cache and `lookup_only` forbids computing it."""
+
+
+@contextlib.contextmanager
+def lookup_only():
+    """Within this block stages are only looked up in the cache, never computed."""
+    token = _LOOKUP_ONLY.set(True)
+    try:
+        yield
+    finally:
+        _LOOKUP_ONLY.reset(token)
 
 
 def cache_root() -> Path:
@@ -102,6 +122,8 @@ def _stage(
     done = final / "stage.json"
     if done.exists():
         return Stage(kind, key, final, json.loads(done.read_text()))
+    if _LOOKUP_ONLY.get():
+        raise StageMissing(f"{kind}-{key}")
     root.mkdir(parents=True, exist_ok=True)
     tmp = root / f".{kind}-{key}.tmp{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)

@@ -1,8 +1,9 @@
 """The bundled reference: which beds, impacts, plates and tensile tests, and their export.
 
 `run_reference` computes (or finds in the cache) every stage of the plan, in an order that
-makes partial results useful: beds, the Earth and Moon disagreement-case impacts, Bennu,
-plates, tensile tests, then extra impactor locations. `export_reference` turns whatever
+makes partial results useful: beds, the Earth and Moon disagreement-case impacts, the key
+Bennu impact, tensile tests, Earth plates, the other Bennu impacts, Bennu plates, then
+extra impactor locations. `export_reference` turns whatever
 stages exist into the compact tables under `dem_reference/data/`, written whole (temporary
 folder, then rename), with a provenance record.
 """
@@ -28,9 +29,11 @@ from ._engine import DemError, lammps_version
 from ._params import BedSpec, ImpactSpec, Numerics, PlateSpec, TensileSpec, as_record
 from ._pipeline import (
     Stage,
+    StageMissing,
     add_cohesion,
     cache_root,
     change_gravity,
+    lookup_only,
     run_impact,
     run_plate,
     run_tensile,
@@ -155,15 +158,20 @@ def _tasks(plan: ReferencePlan, r: _Runner) -> Iterator[tuple[str, Callable[[], 
             return run_plate(r.bed(gravity, gs), plan.bed, plan.numerics, spec, root=r.root, progress=r.progress)
         return go
 
-    # Bennu impacts cost tens of minutes each: the key case first, cheap tensile tests between.
+    # Bennu impacts cost tens of minutes each: the key case first, then the cheap tensile tests
+    # and Earth plates, then the other Bennu impacts, then the (slow) Bennu plates.
     first, *rest_gammas = plan.bennu_gamma_s
     yield f"impact bennu gamma {first} loc {loc0}", impact("bennu", first, loc0)
     for gravity, gs in plan.tensile:
         yield f"tensile {gravity} gamma {gs}", tensile(gravity, gs)
+    plates = [(gravity, gs, v, dist) for gravity, gs, speeds, dist in plan.plates for v in speeds]
+    for gravity, gs, v, dist in plates:
+        if gravity != "bennu":
+            yield f"plate {gravity} gamma {gs} v {v}", plate(gravity, gs, v, dist)
     for gb in (0.0, *rest_gammas):
         yield f"impact bennu gamma {gb} loc {loc0}", impact("bennu", gb, loc0)
-    for gravity, gs, speeds, dist in plan.plates:
-        for v in speeds:
+    for gravity, gs, v, dist in plates:
+        if gravity == "bennu":
             yield f"plate {gravity} gamma {gs} v {v}", plate(gravity, gs, v, dist)
     for loc in plan.locations[1:]:
         for gravity in ("earth", "moon", "bennu"):
@@ -222,37 +230,13 @@ def export_reference(
     root = Path(root) if root is not None else cache_root()
     stages: list[Stage] = []
     missing: list[str] = []
-    found = {p.name: p for p in root.glob("*-*") if (p / "stage.json").exists()} if root.exists() else {}
-
-    # Replay the plan with every stage function replaced by a cache lookup.
-    import dem_reference._pipeline as P
-
-    class _Missing(Exception):
-        pass
-
-    originals = {n: getattr(P, n) for n in ("_stage",)}
-
-    def cached_stage(kind, record, build, finish, numerics, root_, progress):
-        from ._decks import DECK_VERSION
-        from ._params import stable_hash
-
-        rec = {**as_record(record), "deck_version": DECK_VERSION}
-        key = stable_hash(rec)
-        path = found.get(f"{kind}-{key}")
-        if path is None:
-            raise _Missing()
-        return Stage(kind, key, path, json.loads((path / "stage.json").read_text()))
-
-    P._stage = cached_stage
-    try:
-        r = _Runner(plan, root, None)
+    r = _Runner(plan, root, None)
+    with lookup_only():
         for label, task in _tasks(plan, r):
             try:
                 stages.append(task())
-            except _Missing:
+            except StageMissing:
                 missing.append(label)
-    finally:
-        P._stage = originals["_stage"]
 
     tmp = out.parent / f".{out.name}.tmp{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)

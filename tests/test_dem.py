@@ -108,3 +108,14 @@ def test_bundled_reference_tables_are_consistent():
     np.testing.assert_array_equal(counts.loc[runs["run_id"]].to_numpy(), runs["rows"].to_numpy())
     beds = pd.read_csv(data / "beds.csv")
     assert ((beds["packing_fraction"] > 0.6) & (beds["packing_fraction"] < 0.95)).all()
+
+
+def test_lookup_only_finds_cached_stages_and_never_computes(tiny):
+    from dem_reference._pipeline import StageMissing, lookup_only
+
+    root, bed, num, earth = tiny
+    with lookup_only():
+        assert dem.settle_bed(bed, num, g=9.81, root=root).key == earth.key
+        with pytest.raises(StageMissing):
+            dem.settle_bed(bed, num, g=1.625, root=root)
+    assert not any(p.name.startswith(".settle") and "tmp" in p.name for p in root.iterdir())
