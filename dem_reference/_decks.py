@@ -124,7 +124,7 @@ def settle_until(
 
 
 def thermo(every: int) -> str:
-    return f"thermo {every}\nthermo_style custom step time atoms v_keg\nthermo_modify lost error norm no"
+    return f"thermo {every}\nthermo_style custom step time atoms v_keg\nthermo_modify lost error norm no flush yes"
 
 
 def fmt(x: float) -> str:
