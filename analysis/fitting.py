@@ -87,12 +87,19 @@ def fit_plate(runs: pd.DataFrame, records: pd.DataFrame, *, rho_c: float, qs_spe
 
 
 def tensile_table(tensile_runs: pd.DataFrame) -> pd.DataFrame:
-    """DEM peak tensile stress per gamma_s, next to the paper's fit and its listed values [Pa]."""
+    """DEM peak tensile stress per gamma_s, next to the paper's fit and its listed values [Pa].
+
+    `separated` says whether the layer came free within the pulled distance (the force at
+    the end is within 5 % of zero relative to the initial load, the layer's weight); where it
+    did not, the peak is a lower bound.
+    """
     listed = dict(zip(drft.PAPER_GAMMA_S, drft.PAPER_SIGMA_LISTED, strict=True))
     rows = []
     for _, r in tensile_runs.iterrows():
         gs = float(r["gamma_s"])
-        rows.append({"gravity": r["gravity"], "gamma_s": gs, "sigma_dem": float(r["peak_stress"]),
+        sep = (abs(float(r["final_force"])) <= 0.05 * abs(float(r["initial_force"]))
+               if "final_force" in r and "initial_force" in r else np.nan)
+        rows.append({"gravity": r["gravity"], "gamma_s": gs, "sigma_dem": float(r["peak_stress"]), "separated": sep,
                      "sigma_paper_fit": drft.tensile_strength_fit(gs),
                      "sigma_paper_listed": listed.get(gs, np.nan)})
     return pd.DataFrame(rows)

@@ -183,23 +183,25 @@ class PlateSpec:
 class TensileSpec:
     """Tensile test: the top layer pulled up at constant speed, the bottom fixed.
 
-    The DMT pull-off acts only while grains overlap (overlaps are ~0.1 um at Earth
-    gravity), so bonds fail within a fraction of a micrometre of pulling: the test pulls
-    a few tens of micrometres and samples every step, or the peak is averaged away.
+    The DMT pull-off acts only while grains overlap, so a bond fails within a fraction of
+    a micrometre once its contact has unloaded; under Earth gravity the column's elastic
+    compression (about 1 um per contact, ~20 um over the layer) must be pulled out first.
+    The test pulls 200 um and samples every 10 steps, or the peak is averaged away.
 
     Attributes:
-        speed: pulling speed [m/s] (paper 0.3 mm/s; faster here, still far below any
-            grain-scale inertial speed).
+        speed: pulling speed [m/s] (paper 0.3 mm/s). Faster pulling is not harmless: the
+            mass-velocity damping eta_n0 m_eff v_n adds about 1.5e-2 N per contact at
+            5 mm/s, more than the pull-off 4 pi gamma_s R at gamma_s = 0.1 J/m^2 (7.5e-4 N).
         layer: thickness of the pulled top layer (paper 38 mm) [m]; capped at half the
             bed depth.
         distance: pulling distance [m].
         samples: most output rows; with fewer steps than this every step is written.
     """
 
-    speed: float = 5e-3
+    speed: float = 3e-4
     layer: float = 0.038
-    distance: float = 2e-5
-    samples: int = 4000
+    distance: float = 2e-4
+    samples: int = 40000
 
     def __post_init__(self) -> None:
         check_positive("speed", self.speed, "m/s")

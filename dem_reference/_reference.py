@@ -287,11 +287,14 @@ def export_reference(
             run_id = f"tensile-{st.key}"
             t = pd.read_csv(st.path / "tensile.csv")
             t.insert(0, "run_id", run_id)
-            tens.append(t)
+            # The stage keeps every sample (the peak comes from them); bundle at most ~1000.
+            tens.append(t.iloc[:: max(1, len(t) // 1000)])
             spec = i["tensile"]
             tens_rows.append({"run_id": run_id, "bed_id": i["parent"], "gravity": _gravity_name(st.g), "g": st.g,
                               "gamma_s": st.gamma_s, "speed": spec["speed"], "layer": i["layer"],
-                              "peak_force": i["peak_force"], "peak_stress": i["peak_stress"], "dt": i["dt"],
+                              "peak_force": i["peak_force"], "peak_stress": i["peak_stress"],
+                              "initial_force": float(t["force"].iloc[0]), "final_force": float(t["force"].iloc[-1]),
+                              "dt": i["dt"],
                               "rows": i["rows"], "wall_s": i["wall_s"]})
         shutil.copy(st.path / "in.lammps", tmp / "decks" / f"{st.kind}-{st.key}.lammps")
 
