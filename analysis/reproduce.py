@@ -243,8 +243,8 @@ def _calibration_section(d: pd.DataFrame, out: Path, log) -> list[str]:
                                                                       t["w"].to_numpy(), radius=float(r["radius"]),
                                                                       g=float(r["g"]))))
         c = 0.0 if math.isinf(bond) else drft.tensile_strength_fit(drft.gamma_s_from_bond(bond, drft.GRAVITY["bennu"]))
-        k0 = drft.coefficients(drft.Impactor(), drft.Medium(cohesion=max(c, 1e-3) * 6.27e-5 / drft.GRAVITY["bennu"]),
-                               drft.GRAVITY["bennu"])
+        # Start from the default medium with the Bennu-scale cohesion (k_coh > 0 for the log form).
+        k0 = drft.coefficients(drft.Impactor(), drft.Medium(cohesion=max(c, 1e-3)), drft.GRAVITY["bennu"])
         for name, tg in targets:
             f = calibrate([tg], k0, max_steps=30)
             rows.append({"bond": bond, "fit": name, **f})
