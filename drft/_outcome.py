@@ -6,10 +6,11 @@ contact with the surface; ricochet, it leaves the crater with no further contact
 Operationally, with lengths in impactor radii a and speeds in sqrt(g a):
 
 - the crater starts where the disc first touches the surface (centre x there, x_c);
-- the disc is airborne when it has no contact and its lowest point is at least
-  `airborne_height` above the surface; an airborne phase that never lands again, or lands
-  more than `crater_length` beyond x_c, is a ricochet (one that falls back into the crater
-  does not count);
+- the disc is airborne when its lowest point is at least `airborne_height` above the
+  surface (higher than any contact with the surface reaches, so this needs no contact flag
+  at that instant: a sample's flag may record a touch earlier in its interval); an airborne
+  phase that never lands again, or lands more than `crater_length` beyond x_c, is a
+  ricochet (one that falls back into the crater does not count);
 - otherwise a disc whose centre ends more than `crater_length` beyond x_c rolled out (it
   left without flying: skimming hops lower than `airborne_height` count as contact), and
   one that comes to rest (speed below `rest_speed`) within it stopped;
@@ -38,8 +39,8 @@ class OutcomeThresholds:
     Attributes:
         crater_length: travel of the centre beyond the first-contact point that leaves the
             crater [a].
-        airborne_height: height of the lowest point above the surface, without contact,
-            that counts as airborne [a] (DEM grains are ~0.16 a in radius).
+        airborne_height: height of the lowest point above the surface that counts as
+            airborne [a] (DEM grains are ~0.16 a in radius).
         rest_speed: speed below which the disc is at rest [sqrt(g a)].
         rest_window, rest_spread: a disc whose centre moved less than `rest_spread` [a]
             (range of x and of z) over the final `rest_window` [sqrt(a/g)] is at rest too,
@@ -78,8 +79,9 @@ def classify(
     Arguments:
         x: centre position along the impact direction, unwrapped [m] (samples in time order).
         bottom: height of the disc's lowest point above the local surface [m].
-        contact: whether the disc touches the medium at each sample (DRFT: bottom < 0;
-            DEM: contact count > 0).
+        contact: whether the disc touched the medium at or since the previous sample (DRFT:
+            wetted since the last sample or bottom < 0; DEM: contact count averaged over the
+            interval > 0 near the surface).
         u, w: velocity components [m/s].
         radius: impactor radius a [m]. g: gravity [m/s^2].
         t: sample times [s]; enables the positional rest test (`rest_window`).
@@ -100,7 +102,7 @@ def classify(
     crater = thresholds.crater_length * a
     i0 = int(np.argmax(contact))
     x_c = x[i0]
-    airborne = (~contact) & (bottom >= thresholds.airborne_height * a)
+    airborne = bottom >= thresholds.airborne_height * a
     i = i0
     while True:
         later = np.nonzero(airborne[i:])[0]
