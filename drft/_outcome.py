@@ -109,10 +109,12 @@ def classify(
         if len(later) == 0:
             break
         j = i + int(later[0])
-        landing = np.nonzero(contact[j:])[0]
+        # Landing: the next contact below the airborne height (strictly after j, so the
+        # scan always moves on).
+        landing = np.nonzero(contact[j + 1 :] & ~airborne[j + 1 :])[0]
         if len(landing) == 0:
             return "ricochet"
-        k = j + int(landing[0])
+        k = j + 1 + int(landing[0])
         if x[k] - x_c > crater:
             return "ricochet"
         i = k
