@@ -36,19 +36,12 @@ def trajectory_frame(traj: drft.Trajectory) -> pd.DataFrame:
     return pd.DataFrame(np.column_stack([traj.t, traj.state]), columns=list(TRAJECTORY_UNITS))
 
 
-def _gravity_name(g: float) -> str:
-    for name, value in drft.GRAVITY.items():
-        if np.isclose(g, value, rtol=1e-12):
-            return name
-    return f"{g:g}"
-
-
 def sweep_frame(result: drft.SweepResult) -> pd.DataFrame:
     """One row per case of a sweep (schema shared with DEM maps; units in SWEEP_UNITS)."""
     df = pd.DataFrame(
         {
             "g": result.g,
-            "gravity": [_gravity_name(g) for g in result.g],
+            "gravity": [drft.gravity_name(g) for g in result.g],
             "speed": result.speed,
             "froude": result.froude,
             "angle_deg": result.angle_deg,

@@ -11,7 +11,6 @@ folder, then rename), with a provenance record.
 from __future__ import annotations
 
 import json
-import math
 import os
 import platform
 import shutil
@@ -23,7 +22,15 @@ from pathlib import Path
 
 import pandas as pd
 
-from drft._presets import GRAIN_DENSITY, GRAVITY, IMPACTOR_RADIUS, bond, froude, speed_from_froude
+from drft._presets import (
+    GRAIN_DENSITY,
+    GRAVITY,
+    IMPACTOR_RADIUS,
+    bond,
+    froude,
+    gravity_name,
+    speed_from_froude,
+)
 
 from ._engine import DemError, lammps_version
 from ._params import BedSpec, ImpactSpec, Numerics, PlateSpec, TensileSpec, as_record
@@ -207,13 +214,6 @@ def run_reference(
     return failures
 
 
-def _gravity_name(g: float) -> str:
-    for name, value in GRAVITY.items():
-        if math.isclose(g, value, rel_tol=1e-9):
-            return name
-    return f"{g:g}"
-
-
 def export_reference(
     plan: ReferencePlan = REFERENCE_PLAN,
     *,
@@ -248,7 +248,7 @@ def export_reference(
     for st in beds.values():
         i = st.info
         bed_rows.append({
-            "bed_id": st.key, "stage": st.kind, "gravity": _gravity_name(st.g), "g": st.g,
+            "bed_id": st.key, "stage": st.kind, "gravity": gravity_name(st.g), "g": st.g,
             "gamma_s": st.gamma_s, "bond": bond(st.gamma_s, st.g), "n_grains": i["n_grains"],
             "packing_fraction": i["packing_fraction"], "surface_height": i["surface_height"],
             "surface_roughness": i["surface_roughness"], "ke_per_grain": i["ke_per_grain"],
@@ -265,7 +265,7 @@ def export_reference(
             t.insert(0, "run_id", run_id)
             traj.append(t)
             impacts.append({
-                "run_id": run_id, "bed_id": i["parent"], "gravity": _gravity_name(st.g), "g": st.g,
+                "run_id": run_id, "bed_id": i["parent"], "gravity": gravity_name(st.g), "g": st.g,
                 "gamma_s": st.gamma_s, "bond": bond(st.gamma_s, st.g), "location": spec["location"],
                 "speed": spec["speed"], "froude": froude(spec["speed"], st.g), "angle_deg": spec["angle_deg"],
                 "radius": spec["radius"], "surface_height": i["surface_height"], "release_x": i["release_x"],
@@ -279,7 +279,7 @@ def export_reference(
             t.insert(0, "run_id", run_id)
             plates.append(t)
             spec = i["plate"]
-            plate_rows.append({"run_id": run_id, "bed_id": i["parent"], "gravity": _gravity_name(st.g), "g": st.g,
+            plate_rows.append({"run_id": run_id, "bed_id": i["parent"], "gravity": gravity_name(st.g), "g": st.g,
                                "gamma_s": st.gamma_s, "speed": spec["speed"], "height": spec["height"],
                                "top_depth": spec["top_depth"], "distance": spec["distance"], "dt": i["dt"],
                                "rows": i["rows"], "wall_s": i["wall_s"]})
@@ -290,7 +290,7 @@ def export_reference(
             # The stage keeps every sample (the peak comes from them); bundle at most ~1000.
             tens.append(t.iloc[:: max(1, len(t) // 1000)])
             spec = i["tensile"]
-            tens_rows.append({"run_id": run_id, "bed_id": i["parent"], "gravity": _gravity_name(st.g), "g": st.g,
+            tens_rows.append({"run_id": run_id, "bed_id": i["parent"], "gravity": gravity_name(st.g), "g": st.g,
                               "gamma_s": st.gamma_s, "speed": spec["speed"], "layer": i["layer"],
                               "peak_force": i["peak_force"], "peak_stress": i["peak_stress"],
                               "initial_force": float(t["force"].iloc[0]), "final_force": float(t["force"].iloc[-1]),

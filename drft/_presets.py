@@ -20,6 +20,7 @@ __all__ = [
     "GrainMaterial",
     "PAPER_MATERIAL",
     "resolve_gravity",
+    "gravity_name",
     "froude",
     "speed_from_froude",
     "bond",
@@ -183,3 +184,11 @@ def gamma_s_from_tensile_strength(sigma: float) -> float:
         return 0.0
     check_positive("sigma", sigma, "Pa")
     return 10.0 ** ((math.log10(sigma) - 1.4303) / 1.4354)
+
+
+def gravity_name(g: float) -> str:
+    """The preset name of a gravity [m/s^2] (`earth`, `moon`, `bennu`), else its value as text."""
+    for name, value in GRAVITY.items():
+        if math.isclose(g, value, rel_tol=1e-9):
+            return name
+    return f"{g:g}"
