@@ -24,7 +24,7 @@ import optimistix as optx
 import drft
 from drft._solver import tractions
 
-__all__ = ["TargetTrajectory", "positions", "residuals", "calibrate"]
+__all__ = ["FAILED_POSITION", "TargetTrajectory", "positions", "residuals", "calibrate", "to_si"]
 
 
 class TargetTrajectory(eqx.Module):
@@ -52,13 +52,20 @@ class TargetTrajectory(eqx.Module):
         return TargetTrajectory(jnp.asarray(t), jnp.asarray(np.column_stack([x, z])), jnp.asarray(y0))
 
 
+#: Position [a] put in place of every sample of a solve that failed (max_steps): far from any
+#: target, so a least-squares step into such a region is rejected rather than crashing the fit.
+FAILED_POSITION = 1e3
+
+
 def positions(log_k: jax.Array, target: TargetTrajectory, alpha_model="li2013", n_gauss: int = 8,
               cohesion_depth: float = 1e-2, max_steps: int = 20000, rtol: float = 1e-7,
               atol: float = 1e-9, forward: bool = False) -> jax.Array:
-    """DRFT centre positions (N, 2) at the target's times for k = exp(log_k); no events.
+    """DRFT centre positions (N, 2) [a] at the target's times for k = exp(log_k); no events.
 
     Differentiable: reverse mode (`jax.grad`) by default; `forward=True` switches diffrax to
-    forward mode, cheaper for Jacobians with three parameters.
+    forward mode, cheaper for Jacobians with three parameters. A solve that runs out of
+    `max_steps` (the optimiser may probe extreme k) returns `FAILED_POSITION` everywhere
+    instead of raising.
     """
     k = drft.Coefficients(*jnp.exp(log_k))
 
@@ -70,8 +77,10 @@ def positions(log_k: jax.Array, target: TargetTrajectory, alpha_model="li2013", 
         diffrax.ODETerm(field), diffrax.Tsit5(), target.t[0], target.t[-1], 0.01, target.y0,
         saveat=diffrax.SaveAt(ts=target.t), stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
         max_steps=max_steps, adjoint=diffrax.ForwardMode() if forward else diffrax.RecursiveCheckpointAdjoint(),
+        throw=False,
     )
-    return sol.ys[:, :2]
+    ok = sol.result == diffrax.RESULTS.successful
+    return jnp.where(ok, sol.ys[:, :2], FAILED_POSITION)
 
 
 def residuals(log_k, targets: Sequence[TargetTrajectory], **kw) -> jax.Array:
@@ -81,20 +90,72 @@ def residuals(log_k, targets: Sequence[TargetTrajectory], **kw) -> jax.Array:
     ])
 
 
-def calibrate(targets: Sequence[TargetTrajectory], k0: drft.Coefficients, *, max_steps: int = 60,
-              tol: float = 1e-6, **kw) -> dict:
+_NAMES = ("k_alpha", "k_lam", "k_coh")
+
+
+def calibrate(targets: Sequence[TargetTrajectory], k0: drft.Coefficients, *, fixed: Sequence[str] = (),
+              max_steps: int = 60, tol: float = 1e-6, **kw) -> dict:
     """Fit one k to all `targets` (Levenberg-Marquardt, forward-mode Jacobian).
 
+    Arguments:
+        targets: trajectories fitted together with one shared k (at several gravities this
+            is the Bond-scaled hypothesis).
+        k0: the start; entries named in `fixed` keep their k0 value (which may be 0, e.g.
+            `k_coh` for a cohesionless bed), the others must be > 0 (fitted in log form).
+        fixed: names among k_alpha, k_lam, k_coh held at k0.
+        max_steps: optimiser steps; `converged` is False if they run out.
+        tol: relative and absolute tolerance of the optimiser.
+        **kw: passed to `positions` (alpha_model, n_gauss, solver tolerances).
+
     Returns:
-        dict with k_alpha, k_lam, k_coh, the rms residual [a], and whether it converged.
+        dict with k_alpha, k_lam, k_coh, the rms position residual [a] (NaN if the fitted k
+        gives a failed solve), `converged`, `solved` and the number of steps.
+
+    Raises:
+        ParameterError: a name in `fixed` is unknown, or a fitted entry of k0 is not > 0.
     """
-    p0 = jnp.log(jnp.array([k0.k_alpha, k0.k_lam, k0.k_coh], dtype=float))
+    for name in fixed:
+        if name not in _NAMES:
+            raise drft.ParameterError("fixed", name, f"names among {_NAMES}")
+    start = np.array([float(getattr(k0, n)) for n in _NAMES])
+    free = np.array([n not in fixed for n in _NAMES])
+    for n, v, f in zip(_NAMES, start, free, strict=True):
+        if f and not v > 0:
+            raise drft.ParameterError(f"k0.{n}", float(v), "> 0 when fitted (fitted in log form); or name it in fixed")
+    with np.errstate(divide="ignore"):  # log(0) = -inf for a fixed zero: exp gives 0 back
+        log_start = jnp.asarray(np.log(start))
+    idx = jnp.asarray(np.flatnonzero(free))
+
+    def full(p):
+        return log_start.at[idx].set(p)
+
     solver = optx.LevenbergMarquardt(rtol=tol, atol=tol)
-    sol = optx.least_squares(lambda p, _: residuals(p, targets, forward=True, **kw), solver, p0,
+    sol = optx.least_squares(lambda p, _: residuals(full(p), targets, forward=True, **kw), solver, log_start[idx],
                              max_steps=max_steps, throw=False, options={"jac": "fwd"})
-    r = residuals(sol.value, targets, **kw)
-    k = np.exp(np.asarray(sol.value))
+    log_k = full(sol.value)
+    k = np.exp(np.asarray(log_k))
+    # The fitted k must give a solve that completes for every target: a fit that ends on a
+    # failed solve is reported as failed, not as a residual.
+    solved = all(bool(jnp.all(positions(log_k, tg, **kw) != FAILED_POSITION)) for tg in targets)
+    r = residuals(log_k, targets, **kw)
     # r holds (x, z) per sample over sqrt(samples): sum r^2 / (2 per target) is the mean square.
-    return {"k_alpha": float(k[0]), "k_lam": float(k[1]), "k_coh": float(k[2]),
-            "rms": float(jnp.sqrt(jnp.sum(r**2) / (2 * len(targets)))),
-            "converged": bool(sol.result == optx.RESULTS.successful), "steps": int(sol.stats["num_steps"])}
+    rms = float(jnp.sqrt(jnp.sum(r**2) / (2 * len(targets)))) if solved else float("nan")
+    return {"k_alpha": float(k[0]), "k_lam": float(k[1]), "k_coh": float(k[2]), "rms": rms,
+            "converged": bool(sol.result == optx.RESULTS.successful) and solved, "solved": solved,
+            "steps": int(sol.stats["num_steps"])}
+
+
+def to_si(k_alpha: float, k_lam: float, k_coh: float, *, g: float, impactor: drft.Impactor | None = None,
+          critical_density: float | None = None) -> dict:
+    """Fitted groups back in SI at gravity `g` [m/s^2], inverting `drft.coefficients`.
+
+    Returns:
+        dict with `zeta_earth` [N/m^3] (the `Medium.zeta` that reproduces k_alpha),
+        `alpha_x` [N/m^3] (a vertical li2013 plate at gravity g), `lambda` [-] and
+        `cohesion` [Pa].
+    """
+    imp = impactor or drft.Impactor()
+    rho_c = drft.Medium().critical_density if critical_density is None else critical_density
+    zeta = k_alpha * math.pi * imp.density * drft.EARTH_GRAVITY
+    return {"zeta_earth": zeta, "alpha_x": zeta * g / drft.EARTH_GRAVITY * drft.li2013_plate_drag_generic(),
+            "lambda": k_lam * math.pi * imp.density / rho_c, "cohesion": k_coh * math.pi * imp.density * g * imp.radius}

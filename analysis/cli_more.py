@@ -74,6 +74,17 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--cache", type=Path, default=None, help="stage cache folder")
     r.add_argument("--out", type=Path, default=None, help="output folder (default: the bundled data folder)")
     r.add_argument("--export-only", action="store_true", help="compute nothing; export the cached stages")
+    r.add_argument("--replace", action="store_true",
+                   help="export even if that drops bundled runs the cache does not hold")
+    mp = dsub.add_parser("map", help="the DEM behaviour maps (speed x angle; resumable; about two hours)",
+                         description="Compute the DEM behaviour map's missing impacts (cached like the reference) "
+                                     "and export them to the bundled data folder's maps/.")
+    mp.add_argument("--gravity", nargs="+", choices=["earth", "moon", "bennu"], default=None,
+                    help="gravities (default: earth moon)")
+    mp.add_argument("--ranks", type=_positive_int("ranks"), default=2, help="MPI ranks (default 2)")
+    mp.add_argument("--cache", type=Path, default=None, help="stage cache folder")
+    mp.add_argument("--out", type=Path, default=None, help="output folder (default: the bundled maps folder)")
+    mp.add_argument("--export-only", action="store_true", help="compute nothing; export the cached impacts")
     s = dsub.add_parser("summary", help="list the bundled runs", description="List the bundled DEM runs.")
     s.add_argument("--data", type=Path, default=None, help="reference folder (default: the bundled one)")
     s.add_argument("--json", action="store_true", help="print one JSON object")
@@ -104,11 +115,27 @@ def _dem(args) -> int:
         if not args.export_only:
             failures = dem.run_reference(plan, root=args.cache, progress=_progress_printer(),
                                          log=lambda s: print(s, flush=True))
-        prov = dem.export_reference(plan, root=args.cache, out=out,
+        prov = dem.export_reference(plan, root=args.cache, out=out, replace=args.replace,
                                     command="drft dem reference" + (" --export-only" if args.export_only else ""))
         print(f"exported to {out}; {len(prov['missing'])} stages missing")
         if failures:
             raise FailedComputation(f"{len(failures)} stages failed: " + "; ".join(failures))
+        return 0
+    if args.dem_command == "map":
+        ref_plan = dataclasses.replace(dem.REFERENCE_PLAN,
+                                       numerics=dataclasses.replace(dem.REFERENCE_PLAN.numerics, ranks=args.ranks))
+        plans = [dataclasses.replace(p, reference=ref_plan,
+                                     **({"gravities": tuple(args.gravity)} if args.gravity else {}))
+                 for p in dem.MAP_PLANS]
+        failures = []
+        if not args.export_only:
+            failures = dem.run_map(plans, root=args.cache, progress=_progress_printer(),
+                                   log=lambda s: print(s, flush=True))
+        prov = dem.export_map(plans, root=args.cache, out=args.out or dem.MAP_DIR,
+                              command="drft dem map" + (" --export-only" if args.export_only else ""))
+        print(f"exported to {args.out or dem.MAP_DIR}; {len(prov['missing'])} impacts missing")
+        if failures:
+            raise FailedComputation(f"{len(failures)} map impacts failed: " + "; ".join(failures))
         return 0
     summary = dem.reference_summary(args.data or dem.DATA_DIR)
     if args.json:

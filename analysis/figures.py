@@ -55,6 +55,9 @@ def _map_panel(ax, m: pd.DataFrame) -> None:
         return np.r_[c[0] - (mid[0] - c[0]), mid, c[-1] + (c[-1] - mid[-1])]
 
     cmap = ListedColormap([OUTCOME_COLOURS[o] for o in _ORDER])
+    # Cells without a case (a DEM map still being computed) are hatched: blank would read as ricochet.
+    ax.patch.set_facecolor("0.85")
+    ax.patch.set_hatch("xx")
     ax.pcolormesh(edges(fr), edges(ang), grid, cmap=cmap, vmin=-0.5, vmax=len(_ORDER) - 0.5,
                   edgecolors="0.8", linewidth=0.3)
 
@@ -84,7 +87,8 @@ def behaviour_maps(
     """
     rows = _panel_keys(df, "gravity")
     cols = _panel_keys(df, cohesion_column)
-    if axes is None:
+    own = axes is None
+    if own:
         fig, axes = plt.subplots(len(rows), len(cols), figsize=(3.2 * len(cols), 2.8 * len(rows)),
                                  squeeze=False, sharex=True, sharey=True)
     else:
@@ -118,13 +122,17 @@ def behaviour_maps(
                     ax.plot(fr_line, separation_angle(pi5_of(speeds, g, gs), f["A"], f["B"]), style, lw=2,
                             label=f"fitted {line}")
             ax.set_ylim(m["angle_deg"].min() - 2.5, m["angle_deg"].max() + 2.5)
-            ax.set_title(f"{grav}, {cohesion_column} = {coh:.3g}", fontsize=9)
+            ax.set_title(f"{grav}, {cohesion_column} = " + (f"{coh:.3g}" if isinstance(coh, (int, float)) else str(coh)),
+                         fontsize=9)
             if i == len(rows) - 1:
                 ax.set_xlabel("Froude number Fr")
             if j == 0:
                 ax.set_ylabel("impact angle [deg]")
     handles = [Patch(facecolor=OUTCOME_COLOURS[o], edgecolor="0.5", label=o) for o in _ORDER]
+    handles.append(Patch(facecolor="0.85", edgecolor="0.5", hatch="xx", label="no case"))
     fig.legend(handles=handles, loc="upper center", ncol=len(handles), fontsize=8, frameon=False)
+    if own:
+        fig.tight_layout(rect=(0, 0, 1, 1 - 0.35 / fig.get_figheight()))
     fig.fits = fits
     return fig
 

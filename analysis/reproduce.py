@@ -51,9 +51,10 @@ def reproduce(out: Path, *, quick: bool = False, fmt: str = "png", data_dir: Pat
               log: Callable[[str], None] = print) -> Path:
     """Write the report folder `out`; returns the path of `report.md`.
 
-    `quick` (a few minutes on 2 cores): behaviour maps at Earth and Bennu with gamma_s 0 and
-    0.2 only, no differentiable calibration. The full run: 3 gravities x 4 cohesions and the
-    calibration of DRFT against the DEM disagreement case.
+    `quick` (about a minute on 2 cores): behaviour maps at Earth and Bennu with gamma_s 0
+    and 0.2 only, no differentiable calibration. The full run (about 7 minutes): 3 gravities
+    x 4 cohesions and the calibration of DRFT against the DEM disagreement case. Both
+    compare the bundled DEM maps with DRFT on the same grid.
     """
     from . import compare, figures, fitting, scaling, separation
 
@@ -131,7 +132,8 @@ def reproduce(out: Path, *, quick: bool = False, fmt: str = "png", data_dir: Pat
                               "location": d["location"], "dem_outcome": d["outcome"],
                               "drft_outcome": m["outcome"].to_numpy(), "drft_cohesion_Pa": m["cohesion"].to_numpy()})
         write_csv(out / "dem_vs_drft_outcomes.csv", table, {"gamma_s": "J/m^2", "drft_cohesion_Pa": "Pa"})
-        div = compare.divergence(d).merge(compare.divergence(m), on="bond", suffixes=("_dem", "_drft"))
+        div = compare.divergence(d).merge(compare.divergence(m).drop(columns="gravities"), on=["location", "bond"],
+                                          suffixes=("_dem", "_drft"))
         write_csv(out / "divergence.csv", div, {"max_divergence_a_dem": "a", "max_divergence_a_drft": "a"})
         scaled = pd.concat([pd.concat([r["scaled"].assign(model=model, gravity=r["gravity"], bond=r["bond"])
                                        for _, r in frame.iterrows()]) for model, frame in (("dem", d), ("drft", m))])
@@ -146,9 +148,10 @@ def reproduce(out: Path, *, quick: bool = False, fmt: str = "png", data_dir: Pat
             md += ["", f"Not yet in the bundled reference ({len(missing)} stages of the plan): "
                    + "; ".join(missing[:12]) + (" ..." if len(missing) > 12 else "")]
         if not quick:
-            md += _calibration_section(d, out, log)
+            md += _calibration_section(d, ref["impact_trajectories"], out, log)
     else:
         md += ["The bundled reference has no impacts yet (`drft dem reference` computes them)."]
+    md += _map_section(ref, out, fmt, log)
 
     # 5. alpha / lambda from plate drag.
     md += ["", "## 5. alpha and lambda from plate drag (Table alpha_lambda)", ""]
@@ -160,14 +163,17 @@ def reproduce(out: Path, *, quick: bool = False, fmt: str = "png", data_dir: Pat
         f = fitting.fit_plate(runs, rec, rho_c=rho_c)
         rows.append({"gravity": grav, "gamma_s": gs, "alpha_x_N_cm3": f["alpha_x"] / 1e6,
                      "alpha_x_err": f["alpha_x_err"] / 1e6, "alpha_z_N_cm3": f["alpha_z"] / 1e6,
-                     "lambda": f["lambda"], "lambda_err": f["lambda_err"], "runs": len(runs)})
+                     "alpha_z_err": f["alpha_z_err"] / 1e6, "lambda": f["lambda"], "lambda_err": f["lambda_err"],
+                     "zeta_li2013_N_m3": f["zeta_li2013"], "runs": len(runs)})
     paper = fitting.PAPER_ALPHA_LAMBDA.rename(columns={"alpha_x_N_cm3": "paper_alpha_x", "alpha_z_N_cm3": "paper_alpha_z",
                                                        "lambda": "paper_lambda"})
-    ours = pd.DataFrame(rows, columns=["gravity", "gamma_s", "alpha_x_N_cm3", "alpha_x_err", "alpha_z_N_cm3", "lambda",
-                                       "lambda_err", "runs"])
+    ours = pd.DataFrame(rows, columns=["gravity", "gamma_s", "alpha_x_N_cm3", "alpha_x_err", "alpha_z_N_cm3",
+                                       "alpha_z_err", "lambda", "lambda_err", "zeta_li2013_N_m3", "runs"])
     table = paper.merge(ours, on=["gravity", "gamma_s"], how="left")
     write_csv(out / "alpha_lambda.csv", table, {"alpha_x_N_cm3": "N/cm^3", "alpha_z_N_cm3": "N/cm^3",
-                                                "paper_alpha_x": "N/cm^3", "paper_alpha_z": "N/cm^3"})
+                                                "alpha_x_err": "N/cm^3", "alpha_z_err": "N/cm^3",
+                                                "paper_alpha_x": "N/cm^3", "paper_alpha_z": "N/cm^3",
+                                                "zeta_li2013_N_m3": "N/m^3"})
     md += ["Quasi-static alpha (F/A over centroid depth) and lambda ((F/A - alpha z)/(rho_c v^2)) from the bundled "
            "plate runs, next to the paper's table (empty where the plate runs are not yet bundled):", "",
            _md_table(table)]
@@ -227,32 +233,101 @@ def _sigma_figure(tt: pd.DataFrame, path: Path) -> None:
     save_figure(fig, path, dpi=130)
 
 
-def _calibration_section(d: pd.DataFrame, out: Path, log) -> list[str]:
-    from .calibration import TargetTrajectory, calibrate
+def _map_section(ref: dict, out: Path, fmt: str, log) -> list[str]:
+    from . import compare
+
+    md = ["", "### DEM and DRFT behaviour maps", ""]
+    dmap = compare.dem_map_frame(ref)
+    if dmap.empty:
+        return md + ["No DEM map is bundled (`drft dem map` computes one)."]
+    log(f"DEM maps against DRFT ({len(dmap)} DEM impacts)")
+    mmap = compare.drft_map_like(dmap)
+    write_csv(out / "dem_map.csv", dmap, SWEEP_UNITS)
+    write_csv(out / "drft_map_on_dem_grid.csv", mmap, SWEEP_UNITS)
+    save_figure(compare.map_comparison_figure(dmap, mmap), out / f"dem_vs_drft_maps.{fmt}", dpi=130)
+    agree = compare.map_agreement(dmap, mmap)
+    write_csv(out / "map_agreement.csv", agree, {"agreement": "- (fraction of cases)"})
+    crit = critical_angles(dmap).merge(critical_angles(mmap), on=["gravity", "gamma_s"], suffixes=("_dem", "_drft"))
+    counts = pd.concat([dmap.assign(model="DEM"), mmap.assign(model="DRFT")]).groupby(
+        ["model", "gravity", "gamma_s"])["outcome"].value_counts().unstack(fill_value=0).reset_index()
+    missing = ref.get("map_provenance", {}).get("missing", [])
+    md += [f"DEM maps (`drft dem map`; the beds above, {len(dmap)} impacts) next to DRFT on "
+           f"the same grid (`dem_vs_drft_maps.{fmt}`, tables `dem_map.csv`, `drft_map_on_dem_grid.csv`). "
+           "Outcome counts:", "", _md_table(counts), "",
+           "Agreement (fraction of cases with the same outcome): DEM against DRFT per gravity, and each model "
+           "between gravities at equal Froude number and angle (1 means the model collapses):", "",
+           _md_table(agree), "", "Critical angle [deg] (lowest angle from which every case is a full-stop; "
+           "NaN: the top angle is not a full-stop):", "", _md_table(crit)]
+    if missing:
+        md += ["", f"Map cases not yet computed ({len(missing)}): " + "; ".join(missing[:8])
+               + (" ..." if len(missing) > 8 else "")]
+    return md
+
+
+#: The Bond-scaled hypothesis passes when one shared k fits all gravities with an rms no
+#: larger than this factor times the rms of separate per-gravity fits (which it can never beat).
+JOINT_FIT_TOLERANCE = 1.5
+#: A per-gravity fit with a larger rms position residual [a] does not describe its DEM run:
+#: the joint test is then moot.
+GOOD_FIT_RMS = 0.5
+
+
+def _calibration_section(d: pd.DataFrame, traj: pd.DataFrame, out: Path, log) -> list[str]:
+    from .calibration import TargetTrajectory, calibrate, to_si
 
     log("differentiable calibration against the DEM")
-    ref = dem.load_reference(dem.DATA_DIR)
-    traj = ref["impact_trajectories"]
-    rows = []
+    d = d[d["location"] == d["location"].min()]  # one impact per (gravity, Bond): the disagreement case
+    rows, verdicts = [], []
     for bond, grp in d.groupby("bond"):
         targets = []
         for _, r in grp.iterrows():
             t = traj[traj["run_id"] == r["run_id"]]
-            targets.append((r["gravity"], TargetTrajectory.from_table(t["t"].to_numpy(), t["x"].to_numpy(),
-                                                                      t["z"].to_numpy(), t["u"].to_numpy(),
-                                                                      t["w"].to_numpy(), radius=float(r["radius"]),
-                                                                      g=float(r["g"]))))
-        c = 0.0 if math.isinf(bond) else drft.tensile_strength_fit(drft.gamma_s_from_bond(bond, drft.GRAVITY["bennu"]))
-        # Start from the default medium with the Bennu-scale cohesion (k_coh > 0 for the log form).
-        k0 = drft.coefficients(drft.Impactor(), drft.Medium(cohesion=max(c, 1e-3)), drft.GRAVITY["bennu"])
-        for name, tg in targets:
-            f = calibrate([tg], k0, max_steps=30)
-            rows.append({"bond": bond, "fit": name, **f})
+            targets.append((r["gravity"], float(r["g"]),
+                            TargetTrajectory.from_table(t["t"].to_numpy(), t["x"].to_numpy(), t["z"].to_numpy(),
+                                                        t["u"].to_numpy(), t["w"].to_numpy(),
+                                                        radius=float(r["radius"]), g=float(r["g"]))))
+        cohesionless = math.isinf(bond)
+        c = 0.0 if cohesionless else drft.tensile_strength_fit(drft.gamma_s_from_bond(bond, drft.GRAVITY["bennu"]))
+        # Start from the default medium with the Bennu-scale cohesion; a cohesionless bed keeps c = 0.
+        k0 = drft.coefficients(drft.Impactor(), drft.Medium(cohesion=c), drft.GRAVITY["bennu"])
+        fixed = ("k_coh",) if cohesionless else ()
+        per = []
+        for name, g, tg in targets:
+            log(f"  calibrating Bo {bond:.3g} {name}")
+            f = calibrate([tg], k0, fixed=fixed, max_steps=60, tol=1e-4)
+            per.append(f["rms"])
+            rows.append({"bond": bond, "fit": name, **f, **to_si(f["k_alpha"], f["k_lam"], f["k_coh"], g=g)})
         if len(targets) > 1:
-            f = calibrate([tg for _, tg in targets], k0, max_steps=30)
-            rows.append({"bond": bond, "fit": "joint", **f})
+            log(f"  calibrating Bo {bond:.3g} jointly")
+            f = calibrate([tg for _, _, tg in targets], k0, fixed=fixed, max_steps=60, tol=1e-4)
+            rows.append({"bond": bond, "fit": "joint", **f,
+                         **to_si(f["k_alpha"], f["k_lam"], f["k_coh"], g=drft.EARTH_GRAVITY)})
+            separate = float(np.sqrt(np.mean(np.square(per))))
+            ratio = f["rms"] / separate
+            if not all(np.isfinite(per)) or max(per) > GOOD_FIT_RMS:
+                verdict = "DRFT does not fit every gravity even alone"
+            elif ratio <= JOINT_FIT_TOLERANCE:
+                verdict = "one Bond-scaled set fits all gravities"
+            else:
+                verdict = "each gravity needs its own set"
+            verdicts.append({"bond": bond, "gravities": ",".join(n for n, _, _ in targets),
+                             "rms_worst_single_a": max(per), "rms_separate_a": separate, "rms_joint_a": f["rms"],
+                             "ratio": ratio, "verdict": verdict})
     cal = pd.DataFrame(rows)
-    write_csv(out / "calibration.csv", cal, {"rms": "a"})
-    return ["", "Differentiable calibration (k_alpha, k_lam, k_coh fitted by Levenberg-Marquardt through diffrax) "
-            "per gravity and jointly (one Bond-scaled set for all gravities); rms position residual in a:", "",
-            _md_table(cal)]
+    write_csv(out / "calibration.csv", cal, {"rms": "a", "zeta_earth": "N/m^3", "alpha_x": "N/m^3 (at the fit's g; "
+                                             "joint: Earth)", "cohesion": "Pa (at the fit's g; joint: Earth)"})
+    ver = pd.DataFrame(verdicts)
+    write_csv(out / "calibration_verdict.csv", ver, {"rms_worst_single_a": "a", "rms_separate_a": "a",
+                                                     "rms_joint_a": "a"})
+    show = cal[["bond", "fit", "k_alpha", "k_lam", "k_coh", "alpha_x", "lambda", "cohesion", "rms", "converged"]]
+    return ["", "### Differentiable calibration", "",
+            "k_alpha, k_lam, k_coh fitted to the DEM centre positions by Levenberg-Marquardt with forward-mode "
+            "derivatives through diffrax (k_coh held at 0 for the cohesionless bed), per gravity and jointly: one "
+            "shared k for all gravities is exactly DRFT with Froude and Bond scaling. alpha_x in N/m^3 at the "
+            "fit's gravity (joint: Earth), cohesion in Pa, rms position residual in a; `converged` False means "
+            "the optimiser ran out of steps (the fit is then the best found, not a minimum):", "",
+            _md_table(show), "",
+            f"Paper: no single Bond-scaled parameter set reproduces the DEM at all gravities. Here one set fits "
+            f"when the joint rms is at most {JOINT_FIT_TOLERANCE:g} x the rms of separate fits, provided each "
+            f"separate fit is within {GOOD_FIT_RMS:g} a:", "",
+            _md_table(ver) if len(ver) else "(a single gravity only: no joint fit)"]

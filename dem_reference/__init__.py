@@ -6,6 +6,7 @@ bundled tables live in `dem_reference/data/`; `drft dem reference` regenerates t
 """
 
 from ._engine import DemError, lammps_version, load_lammps, run_deck
+from ._maps import MAP_DIR, MAP_PLANS, MapPlan, export_map, run_map
 from ._params import (
     BedSpec,
     ImpactSpec,
@@ -30,16 +31,20 @@ from ._pipeline import (
     surface_profile,
 )
 from ._reference import DATA_DIR, REFERENCE_PLAN, ReferencePlan, export_reference, run_reference
-from ._summary import impact_outcome, load_reference, reference_summary
+from ._summary import SURFACE_CONTACT_HEIGHT, impact_outcome, load_reference, reference_summary
 
 __all__ = [
     "BedSpec",
     "DATA_DIR",
     "DemError",
     "ImpactSpec",
+    "MAP_DIR",
+    "MAP_PLANS",
+    "MapPlan",
     "Numerics",
     "PlateSpec",
     "REFERENCE_PLAN",
+    "SURFACE_CONTACT_HEIGHT",
     "ReferencePlan",
     "Stage",
     "TensileSpec",
@@ -47,6 +52,7 @@ __all__ = [
     "burns_time_step",
     "cache_root",
     "change_gravity",
+    "export_map",
     "export_reference",
     "hertz_collision_time",
     "impact_outcome",
@@ -58,6 +64,7 @@ __all__ = [
     "run_deck",
     "run_impact",
     "run_plate",
+    "run_map",
     "run_reference",
     "run_tensile",
     "settle_bed",

@@ -220,8 +220,13 @@ def export_reference(
     root: Path | None = None,
     out: Path = DATA_DIR,
     command: str = "drft dem reference",
+    replace: bool = False,
 ) -> dict:
     """Write the tables of every completed stage of `plan` to `out`; return the provenance.
+
+    Raises:
+        DemError: `out` already holds runs that the cache does not (a fresh machine, another
+            cache folder) and `replace` is False: exporting would lose them.
 
     Stages not yet computed are listed under `missing` in `provenance.json`. Nothing is
     computed here: stages are looked up in the cache with the same hashes `run_reference`
@@ -238,9 +243,27 @@ def export_reference(
             except StageMissing:
                 missing.append(label)
 
+    out = Path(out)
+    if not replace:
+        kept = {f"{s.kind}-{s.key}" for s in stages}
+        bundled: set[str] = set()
+        for name in ("impact_runs", "plate_runs", "tensile_runs"):
+            try:
+                bundled |= set(pd.read_csv(out / f"{name}.csv")["run_id"])
+            except (FileNotFoundError, pd.errors.EmptyDataError, KeyError):
+                pass
+        lost = sorted(bundled - kept)
+        if lost:
+            raise DemError(
+                f"export to {out} would drop {len(lost)} bundled runs that the cache {root} does not hold "
+                f"(e.g. {lost[0]}); compute them first (`drft dem reference`) or export with replace=True "
+                "(`--replace`)"
+            )
     tmp = out.parent / f".{out.name}.tmp{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)
     (tmp / "decks").mkdir(parents=True)
+    if (out / "maps").is_dir():  # the DEM maps are exported on their own (`export_map`): keep them
+        shutil.copytree(out / "maps", tmp / "maps")
     beds = {}
     for st in list(r._beds.values()):
         beds[st.key] = st
@@ -310,13 +333,8 @@ def export_reference(
     write("tensile_runs.csv", pd.DataFrame(tens_rows))
     write("tensile_records.csv", tens)
     provenance = {
-        "command": command,
+        **machine_record(command),
         "plan": as_record(plan),
-        "lammps_version": lammps_version(),
-        "python": sys.version.split()[0],
-        "platform": platform.platform(),
-        "cpu_count": os.cpu_count(),
-        "date": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "wall_s_total": sum(s.info["wall_s"] for s in [*beds.values(), *stages]),
         "stages": {s.key: {"kind": s.kind, "wall_s": s.info["wall_s"], "date": s.info.get("date")}
                    for s in [*beds.values(), *stages]},
@@ -325,11 +343,23 @@ def export_reference(
         "units": "SI: m, s, kg, N; 2D LAMMPS forces and masses are per metre out of plane",
     }
     (tmp / "provenance.json").write_text(json.dumps(provenance, indent=2, default=str))
+    swap_folder(tmp, out)
+    return provenance
+
+
+def machine_record(command: str) -> dict:
+    """Where and how an export was made: command, LAMMPS and Python versions, platform, date."""
+    return {"command": command, "lammps_version": lammps_version(), "python": sys.version.split()[0],
+            "platform": platform.platform(), "cpu_count": os.cpu_count(),
+            "date": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+
+
+def swap_folder(tmp: Path, out: Path) -> None:
+    """Put the finished folder `tmp` in place of `out`, which is never left half written."""
     old = out.parent / f".{out.name}.old{os.getpid()}"
     if out.exists():
         out.rename(old)
     tmp.rename(out)
     shutil.rmtree(old, ignore_errors=True)
-    return provenance
 
 

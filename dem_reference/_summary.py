@@ -17,7 +17,8 @@ _TABLES = ("beds", "impact_runs", "impact_trajectories", "plate_runs", "plate_re
 
 
 def load_reference(data_dir: Path) -> dict:
-    """The bundled tables as DataFrames (empty ones for tables with no rows) plus provenance."""
+    """The bundled tables as DataFrames (empty ones for tables with no rows) plus provenance;
+    the DEM maps under `map_runs`, `map_trajectories`, `map_provenance`."""
     data_dir = Path(data_dir)
     out = {}
     for name in _TABLES:
@@ -28,6 +29,14 @@ def load_reference(data_dir: Path) -> dict:
             out[name] = pd.DataFrame()
     prov = data_dir / "provenance.json"
     out["provenance"] = json.loads(prov.read_text()) if prov.exists() else {}
+    # DEM behaviour maps (`drft dem map`), exported on their own into maps/.
+    for name in ("map_runs", "map_trajectories"):
+        try:
+            out[name] = pd.read_csv(data_dir / "maps" / f"{name}.csv")
+        except (FileNotFoundError, pd.errors.EmptyDataError):
+            out[name] = pd.DataFrame()
+    mprov = data_dir / "maps" / "provenance.json"
+    out["map_provenance"] = json.loads(mprov.read_text()) if mprov.exists() else {}
     return out
 
 

@@ -45,3 +45,48 @@ def test_recovers_known_coefficients(target):
     assert fit["k_lam"] == pytest.approx(float(k.k_lam), rel=1e-3)
     assert fit["k_coh"] == pytest.approx(float(k.k_coh), rel=2e-2)
     assert fit["rms"] < 1e-5
+
+
+def test_to_si_inverts_coefficients():
+    from analysis.calibration import to_si
+
+    imp, med = drft.Impactor(), drft.Medium(cohesion=37.0, zeta=2.0e6, lam=0.8)
+    for g in (9.81, 1.62, 6.27e-5):
+        k = drft.coefficients(imp, med, g)
+        si = to_si(float(k.k_alpha), float(k.k_lam), float(k.k_coh), g=g)
+        assert si["zeta_earth"] == pytest.approx(2.0e6, rel=1e-12)
+        assert si["lambda"] == pytest.approx(0.8, rel=1e-12)
+        assert si["cohesion"] == pytest.approx(37.0, rel=1e-12)
+        assert si["alpha_x"] == pytest.approx(2.0e6 * g / 9.81 * drft.li2013_plate_drag_generic(), rel=1e-12)
+
+
+def test_calibrate_rejects_bad_fixed_and_zero_start(target):
+    tg, k = target
+    with pytest.raises(drft.ParameterError, match="fixed = 'k_beta'"):
+        calibrate([tg], k, fixed=("k_beta",))
+    with pytest.raises(drft.ParameterError, match="k0.k_coh = 0.0"):
+        calibrate([tg], drft.Coefficients(k.k_alpha, k.k_lam, 0.0))
+
+
+@pytest.mark.slow
+def test_fixed_zero_cohesion_recovers_a_cohesionless_trajectory():
+    imp, med = drft.Impactor(), drft.Medium()
+    tr = drft.simulate(speed=3.0, angle_deg=35.0, medium=med, start="contact",
+                       settings=drft.SolverSettings(n_save=401, t_max=20))
+    n = 40
+    tg = TargetTrajectory.from_table(tr.t[:n], tr.state[:n, 0], tr.state[:n, 1], tr.state[:n, 3], tr.state[:n, 4],
+                                     radius=tr.radius, g=tr.g)
+    k = drft.coefficients(imp, med, tr.g)
+    fit = calibrate([tg], drft.Coefficients(k.k_alpha * 1.4, k.k_lam * 0.7, 0.0), fixed=("k_coh",), max_steps=40)
+    assert fit["converged"] and fit["k_coh"] == 0.0
+    assert fit["k_alpha"] == pytest.approx(float(k.k_alpha), rel=1e-3)
+    assert fit["k_lam"] == pytest.approx(float(k.k_lam), rel=1e-3)
+
+
+def test_failed_solve_gives_the_failed_position_not_an_error(target):
+    from analysis.calibration import FAILED_POSITION, positions
+
+    tg, k = target
+    p = jnp.log(jnp.array([k.k_alpha, k.k_lam, k.k_coh]))
+    xz = positions(p, tg, max_steps=3)
+    assert bool(jnp.all(xz == FAILED_POSITION))

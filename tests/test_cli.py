@@ -115,6 +115,32 @@ def test_dem_reference_bad_ranks(capsys):
     assert "ranks = 0" in capsys.readouterr().err
 
 
+def test_dem_map_export_only_lists_what_is_missing(tmp_path, monkeypatch, capsys):
+    import dem_reference as dem
+
+    monkeypatch.setenv("DRFT_DEM_CACHE", str(tmp_path / "empty-cache"))
+    assert main(["dem", "map", "--export-only", "--gravity", "earth", "--out", str(tmp_path / "maps")]) == 0
+    prov = json.loads((tmp_path / "maps" / "provenance.json").read_text())
+    assert len(prov["missing"]) == sum(len(p.speeds_earth) * len(p.angles_deg) for p in dem.MAP_PLANS)
+    assert all(p["gravities"] == ["earth"] for p in prov["plans"])
+    assert not (tmp_path / "empty-cache").exists()  # lookup only: nothing computed, no cache made
+
+
+def test_dem_reference_export_will_not_drop_bundled_runs(tmp_path, monkeypatch, capsys):
+    import shutil
+
+    import dem_reference as dem
+
+    monkeypatch.setenv("DRFT_DEM_CACHE", str(tmp_path / "empty-cache"))
+    data = tmp_path / "data"
+    shutil.copytree(dem.DATA_DIR, data)
+    before = (data / "impact_runs.csv").read_text()
+    assert main(["dem", "reference", "--export-only", "--out", str(data)]) == 1
+    err = capsys.readouterr().err
+    assert "would drop" in err and "--replace" in err and "Traceback" not in err
+    assert (data / "impact_runs.csv").read_text() == before
+
+
 @pytest.mark.slow
 def test_reproduce_quick_end_to_end(tmp_path, capsys):
     out = tmp_path / "report"
@@ -130,6 +156,16 @@ def test_reproduce_quick_end_to_end(tmp_path, capsys):
     assert set(crit["gravity"]) == {"earth", "bennu"}
     outcomes = pd.read_csv(out / "dem_vs_drft_outcomes.csv")
     assert set(outcomes["dem_outcome"]) <= set(drft.OUTCOMES)
+    # The bundled DEM maps, beside DRFT on the same grid: DRFT collapses exactly between gravities.
+    import dem_reference as dem
+
+    dmap = pd.read_csv(out / "dem_map.csv")
+    assert len(dmap) == len(dem.load_reference(dem.DATA_DIR)["map_runs"]) > 0
+    assert len(pd.read_csv(out / "drft_map_on_dem_grid.csv")) >= len(dmap)  # the full grid of each DEM map
+    agree = pd.read_csv(out / "map_agreement.csv")
+    collapse = agree[agree["comparison"] == "collapse DRFT"]
+    assert len(collapse) > 0 and (collapse["agreement"] == 1.0).all()
+    assert (out / "dem_vs_drft_maps.png").exists()
 
 
 def test_fit_plate_cli(tmp_path, capsys):

@@ -8,6 +8,7 @@ import pandas as pd
 import pytest
 
 import dem_reference as dem
+import drft
 from dem_reference._contact import lammps_normal_force, measure_restitution, paper_normal_force
 
 pytestmark = pytest.mark.dem
@@ -119,3 +120,56 @@ def test_lookup_only_finds_cached_stages_and_never_computes(tiny):
         with pytest.raises(StageMissing):
             dem.settle_bed(bed, num, g=1.625, root=root)
     assert not any(p.name.startswith(".settle") and "tmp" in p.name for p in root.iterdir())
+
+
+def _tiny_map_plan(bed, num, **kw):
+    ref = dem.ReferencePlan(bed=bed, numerics=num)
+    return dem.MapPlan(reference=ref, gravities=("earth",), speeds_earth=(1.5,), angles_deg=(30.0, 60.0),
+                       t_max=(("earth", 0.6),), keep_every=1, **kw)
+
+
+def test_map_runs_resumes_and_exports_in_the_sweep_schema(tiny, tmp_path):
+    from analysis.compare import dem_map_frame
+    from analysis.tables import SWEEP_UNITS
+
+    root, bed, num, earth = tiny
+    plan = _tiny_map_plan(bed, num)
+    assert dem.run_map([plan], root=root, log=lambda s: None) == []
+    prov = dem.export_map([plan], root=root, out=tmp_path / "maps")
+    assert prov["missing"] == [] and prov["command"] == "drft dem map"
+    ref = dem.load_reference(tmp_path)
+    assert len(ref["map_runs"]) == 2 and set(ref["map_runs"]["bed_id"]) == {earth.key}
+    frame = dem_map_frame(ref)
+    assert set(SWEEP_UNITS) <= set(frame.columns)
+    assert sorted(frame["angle_deg"]) == [30.0, 60.0]
+    # 0.6 sqrt(a/g) is shorter than the classifier's rest window: no rest can be claimed.
+    assert set(frame["outcome"]) <= {"ricochet", "unresolved"}
+    assert frame["froude"].to_numpy() == pytest.approx(1.5 / math.sqrt(9.81 * dem.ImpactSpec(1, 30).radius))
+    # Resumable: a second run finds both impacts and computes nothing.
+    dates = sorted(p.stat().st_mtime for p in root.glob("impact-*/stage.json"))
+    assert dem.run_map([plan], root=root, log=lambda s: None) == []
+    assert sorted(p.stat().st_mtime for p in root.glob("impact-*/stage.json")) == dates
+
+
+def test_map_plan_rejects_bad_input():
+    with pytest.raises(drft.ParameterError, match="gravities = 'mars'"):
+        dem.MapPlan(gravities=("mars",))
+    with pytest.raises(drft.ParameterError, match="keep_every = 0"):
+        dem.MapPlan(keep_every=0)
+
+
+def test_export_reference_refuses_to_drop_bundled_runs_and_keeps_maps(tiny, tmp_path):
+    root, bed, num, earth = tiny
+    plan = dem.ReferencePlan(bed=bed, numerics=num, plates=(), tensile=())  # the tiny bed is too shallow for plates
+    out = tmp_path / "data"
+    out.mkdir()
+    pd.DataFrame({"run_id": ["impact-0123456789abcdef"]}).to_csv(out / "impact_runs.csv", index=False)
+    (out / "maps").mkdir()
+    (out / "maps" / "map_runs.csv").write_text("run_id\nimpact-x\n")
+    with pytest.raises(dem.DemError, match="would drop 1 bundled runs"):
+        dem.export_reference(plan, root=root, out=out)
+    assert (out / "impact_runs.csv").read_text().startswith("run_id")  # untouched
+    prov = dem.export_reference(plan, root=root, out=out, replace=True)
+    assert "impact earth bennu-gamma 0.0 loc 0.3" in prov["missing"]
+    assert (out / "maps" / "map_runs.csv").read_text() == "run_id\nimpact-x\n"
+    assert earth.key in set(pd.read_csv(out / "beds.csv")["bed_id"])
