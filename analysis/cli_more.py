@@ -151,7 +151,8 @@ def _dem(args) -> int:
     for b in summary["beds"]:
         print(f"  {b['gravity']:>6} gamma_s {b['gamma_s']:<9.4g} packing {b['packing_fraction']:.3f}"
               f" ({int(b['n_grains'])} grains)")
-    print(f"plates: {summary['plates']} runs; tensile tests: {summary['tensile_tests']}")
+    print(f"plates: {summary['plates']} runs; tensile tests: {summary['tensile_tests']}; "
+          f"DEM map impacts: {summary['map_impacts']} ({len(summary['map_missing'])} more in the map plans)")
     rest = ", ".join(f"{e:.3f} at {v} m/s" for v, e in summary["restitution"].items())
     print(f"grain-grain restitution (measured): {rest}; the paper's table says {summary['restitution_paper']}")
     if summary["missing"]:

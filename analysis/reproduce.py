@@ -23,10 +23,15 @@ from .tables import SWEEP_UNITS, run_sweep
 __all__ = ["critical_angles", "reproduce"]
 
 
-def critical_angles(df: pd.DataFrame) -> pd.DataFrame:
-    """Per map: the lowest angle [deg] from which every case up to the top is a full-stop."""
+def critical_angles(df: pd.DataFrame, *, by: tuple[str, ...] = ("gravity", "gamma_s"),
+                    per_speed: bool = False) -> pd.DataFrame:
+    """Per map (rows grouped `by`; and per Froude number if `per_speed`): the lowest angle
+    [deg] from which every case up to the top angle is a full-stop; NaN if the top angle is not."""
+    keys = list(by) + (["froude"] if per_speed else [])
+    if per_speed:  # DEM tables store Fr to 9 digits: equal Froude numbers must group together
+        df = df.assign(froude=df["froude"].round(4))
     rows = []
-    for (grav, gs), m in df.groupby(["gravity", "gamma_s"]):
+    for key, m in df.groupby(keys):
         angles = np.sort(m["angle_deg"].unique())
         crit = np.nan
         for a in angles[::-1]:
@@ -34,7 +39,7 @@ def critical_angles(df: pd.DataFrame) -> pd.DataFrame:
                 crit = a
             else:
                 break
-        rows.append({"gravity": grav, "gamma_s": gs, "critical_angle_deg": crit})
+        rows.append({**dict(zip(keys, key, strict=True)), "critical_angle_deg": crit})
     return pd.DataFrame(rows)
 
 
@@ -247,17 +252,23 @@ def _map_section(ref: dict, out: Path, fmt: str, log) -> list[str]:
     save_figure(compare.map_comparison_figure(dmap, mmap), out / f"dem_vs_drft_maps.{fmt}", dpi=130)
     agree = compare.map_agreement(dmap, mmap)
     write_csv(out / "map_agreement.csv", agree, {"agreement": "- (fraction of cases)"})
-    crit = critical_angles(dmap).merge(critical_angles(mmap), on=["gravity", "gamma_s"], suffixes=("_dem", "_drft"))
-    counts = pd.concat([dmap.assign(model="DEM"), mmap.assign(model="DRFT")]).groupby(
-        ["model", "gravity", "gamma_s"])["outcome"].value_counts().unstack(fill_value=0).reset_index()
+    # DEM and DRFT share the traction Bond number (not gamma_s, which DRFT reads off the fit).
+    bo = {"bond": lambda f: [f"{b:.4g}" for b in f["bond"]]}
+    crit = critical_angles(dmap.assign(**bo), by=("gravity", "bond"), per_speed=True).merge(
+        critical_angles(mmap.assign(**bo), by=("gravity", "bond"), per_speed=True), on=["gravity", "bond", "froude"],
+        suffixes=("_dem", "_drft"))
+    write_csv(out / "map_critical_angles.csv", crit, {"bond": "- (rho g a / c)", "critical_angle_deg_dem": "deg",
+                                                     "critical_angle_deg_drft": "deg"})
+    counts = pd.concat([dmap.assign(model="DEM"), mmap.assign(model="DRFT")]).assign(**bo).groupby(
+        ["model", "gravity", "bond"])["outcome"].value_counts().unstack(fill_value=0).reset_index()
     missing = ref.get("map_provenance", {}).get("missing", [])
     md += [f"DEM maps (`drft dem map`; the beds above, {len(dmap)} impacts) next to DRFT on "
            f"the same grid (`dem_vs_drft_maps.{fmt}`, tables `dem_map.csv`, `drft_map_on_dem_grid.csv`). "
            "Outcome counts:", "", _md_table(counts), "",
            "Agreement (fraction of cases with the same outcome): DEM against DRFT per gravity, and each model "
            "between gravities at equal Froude number and angle (1 means the model collapses):", "",
-           _md_table(agree), "", "Critical angle [deg] (lowest angle from which every case is a full-stop; "
-           "NaN: the top angle is not a full-stop):", "", _md_table(crit)]
+           _md_table(agree), "", "Critical angle [deg] per Froude number (lowest angle from which every case up to the top is a "
+           "full-stop; NaN: the top angle is not a full-stop):", "", _md_table(crit)]
     if missing:
         md += ["", f"Map cases not yet computed ({len(missing)}): " + "; ".join(missing[:8])
                + (" ..." if len(missing) > 8 else "")]

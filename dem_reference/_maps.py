@@ -74,10 +74,12 @@ class MapPlan:
 
 
 #: The bundled maps: cohesionless at Earth and Moon on a 5 x 6 grid, then a cheaper 3 x 3
-#: grid at Bo = 9.37e-5 (gamma_s 0.1 J/m^2 on Bennu; cohesive Earth steps are 7x shorter).
+#: grid at Bo = 9.37e-5 (gamma_s 0.1 J/m^2 on Bennu; cohesive Earth steps are 7x shorter)
+#: at Earth, Moon and Bennu (Bennu impacts take 10 to 15 minutes each on 2 cores).
 MAP_PLANS: tuple[MapPlan, ...] = (
     MapPlan(),
-    MapPlan(bennu_gamma_s=0.1, speeds_earth=(1.0, 2.0, 4.5), angles_deg=(20.0, 40.0, 60.0)),
+    MapPlan(gravities=("earth", "moon", "bennu"), bennu_gamma_s=0.1, speeds_earth=(1.0, 2.0, 4.5),
+            angles_deg=(20.0, 40.0, 60.0)),
 )
 
 

@@ -98,6 +98,8 @@ def reference_summary(data_dir: Path, restitution_speeds=(0.01, 0.1, 1.0)) -> di
         "beds": beds,
         "plates": int(len(ref["plate_runs"])),
         "tensile_tests": int(len(ref["tensile_runs"])),
+        "map_impacts": int(len(ref["map_runs"])),
+        "map_missing": ref["map_provenance"].get("missing", []),
         "restitution": restitution,
         "restitution_paper": 0.66,
         "missing": prov.get("missing", []),

@@ -110,7 +110,7 @@ def test_behaviour_map_panels_colours_and_labels():
     assert axes[0].get_title().startswith("earth")  # Earth on the top row
     assert axes[-1].get_xlabel() == "Froude number Fr"
     labels = {t.get_text() for t in fig.legends[0].get_texts()}
-    assert labels == set(OUTCOME_COLOURS)
+    assert labels == set(OUTCOME_COLOURS) | {"no case"}  # hatched cells: no case there (a partial DEM map)
     assert any(line.get_label() == "published rc" for line in axes[0].get_lines())
     assert len(fig.fits) == 4
 
