@@ -57,7 +57,7 @@ def reproduce(out: Path, *, quick: bool = False, fmt: str = "png", data_dir: Pat
     """Write the report folder `out`; returns the path of `report.md`.
 
     `quick` (about a minute on 2 cores): behaviour maps at Earth and Bennu with gamma_s 0
-    and 0.2 only, no differentiable calibration. The full run (about 7 minutes): 3 gravities
+    and 0.2 only, no differentiable calibration. The full run (6 to 10 minutes): 3 gravities
     x 4 cohesions and the calibration of DRFT against the DEM disagreement case. Both
     compare the bundled DEM maps with DRFT on the same grid.
     """
@@ -262,7 +262,9 @@ def _map_section(ref: dict, out: Path, fmt: str, log) -> list[str]:
     counts = pd.concat([dmap.assign(model="DEM"), mmap.assign(model="DRFT")]).assign(**bo).groupby(
         ["model", "gravity", "bond"])["outcome"].value_counts().unstack(fill_value=0).reset_index()
     missing = ref.get("map_provenance", {}).get("missing", [])
-    md += [f"DEM maps (`drft dem map`; the beds above, {len(dmap)} impacts) next to DRFT on "
+    md += ["Paper: behaviour maps from DRFT only, with a critical angle of about 50 deg on Earth and the Moon; "
+           "it never maps the DEM. This project's "
+           f"DEM maps (`drft dem map`; the beds above, {len(dmap)} impacts) next to DRFT on "
            f"the same grid (`dem_vs_drft_maps.{fmt}`, tables `dem_map.csv`, `drft_map_on_dem_grid.csv`). "
            "Outcome counts:", "", _md_table(counts), "",
            "Agreement (fraction of cases with the same outcome): DEM against DRFT per gravity, and each model "
