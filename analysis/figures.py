@@ -24,7 +24,7 @@ import drft
 from .separation import fit_separation, published_coefficients, separation_angle
 from .separation import pi5 as pi5_of
 
-__all__ = ["OUTCOME_COLOURS", "behaviour_maps", "trajectory_contours", "depth_runout_maps"]
+__all__ = ["OUTCOME_COLOURS", "behaviour_maps", "trajectory_contours", "depth_runout_maps", "plate_fits"]
 
 #: The paper's colours: black full-stop, red roll-out, white ricochet; grey unresolved.
 OUTCOME_COLOURS = {"full-stop": "black", "roll-out": "red", "ricochet": "white", "unresolved": "0.6"}
@@ -215,4 +215,45 @@ def depth_runout_maps(df: pd.DataFrame, *, axes=None):
             axes[i, j].set_xlabel("Froude number Fr")
             axes[i, j].set_ylabel("impact angle [deg]")
     fig.tight_layout()
+    return fig
+
+
+def plate_fits(fits: dict, *, axes=None):
+    """Plate drag against the DRFT traction, one panel per series.
+
+    Arguments:
+        fits: {label: result of `fitting.fit_plate`} (its `runs`, `alpha_x`, `lambda`,
+            `rho_c`).
+
+    Each panel plots the steady horizontal stress F/A [Pa] of every run against rho_c v^2
+    [Pa], with block errors, and the fitted line alpha_x z + lambda rho_c v^2 at the runs'
+    centroid depth z: the intercept is the quasi-static alpha_x z, the slope lambda.
+
+    Returns:
+        The figure; `fig.table` is the per-run DataFrame behind it (SI).
+    """
+    labels = list(fits)
+    if axes is None:
+        fig, axes = plt.subplots(1, len(labels), figsize=(3.4 * len(labels), 3.2), squeeze=False)
+        axes = axes[0]
+    else:
+        axes = np.atleast_1d(axes)
+        fig = axes[0].figure
+    tables = []
+    for ax, label in zip(axes, labels, strict=True):
+        f = fits[label]
+        per = f["runs"].assign(series=label, rho_v2=f["rho_c"] * f["runs"]["speed"] ** 2)
+        tables.append(per)
+        ax.errorbar(per["rho_v2"], per["stress_x"], yerr=per["stress_x_err"], fmt="o", ms=4, capsize=2,
+                    label="DEM plate runs")
+        q = np.linspace(0.0, float(per["rho_v2"].max()) * 1.05, 50)
+        lam = f["lambda"] if np.isfinite(f["lambda"]) else 0.0
+        ax.plot(q, f["alpha_x"] * float(per["depth"].mean()) + lam * q, "k-",
+                label=f"alpha_x = {f['alpha_x'] / 1e6:.3g} N/cm^3, lambda = {lam:.3g}")
+        ax.set_title(label, fontsize=9)
+        ax.set_xlabel("rho_c v^2 [Pa]")
+        ax.set_ylabel("F / A [Pa]")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.table = pd.concat(tables, ignore_index=True)
     return fig

@@ -161,11 +161,12 @@ def reproduce(out: Path, *, quick: bool = False, fmt: str = "png", data_dir: Pat
     # 5. alpha / lambda from plate drag.
     md += ["", "## 5. alpha and lambda from plate drag (Table alpha_lambda)", ""]
     pr, rec, beds = ref["plate_runs"], ref["plate_records"], ref["beds"]
-    rows = []
+    rows, plate_fits = [], {}
     for (grav, gs), runs in (pr.groupby(["gravity", "gamma_s"]) if len(pr) else []):
         bed = beds[beds["bed_id"] == runs["bed_id"].iloc[0]]
         rho_c = float(bed["packing_fraction"].iloc[0]) * drft.GRAIN_DENSITY if len(bed) else drft.GRAIN_DENSITY * 0.82
         f = fitting.fit_plate(runs, rec, rho_c=rho_c)
+        plate_fits[f"{grav}, gamma_s = {gs:g} J/m^2"] = f
         rows.append({"gravity": grav, "gamma_s": gs, "alpha_x_N_cm3": f["alpha_x"] / 1e6,
                      "alpha_x_err": f["alpha_x_err"] / 1e6, "alpha_z_N_cm3": f["alpha_z"] / 1e6,
                      "alpha_z_err": f["alpha_z_err"] / 1e6, "lambda": f["lambda"], "lambda_err": f["lambda_err"],
@@ -179,9 +180,15 @@ def reproduce(out: Path, *, quick: bool = False, fmt: str = "png", data_dir: Pat
                                                 "alpha_x_err": "N/cm^3", "alpha_z_err": "N/cm^3",
                                                 "paper_alpha_x": "N/cm^3", "paper_alpha_z": "N/cm^3",
                                                 "zeta_li2013_N_m3": "N/m^3"})
+    if plate_fits:
+        fig = figures.plate_fits(plate_fits)
+        save_figure(fig, out / f"plate_fits.{fmt}", dpi=130)
+        write_csv(out / "plate_fits.csv", fig.table,
+                  {"speed": "m/s", "depth": "m", "stress_x": "Pa", "stress_x_err": "Pa", "stress_z": "Pa",
+                   "stress_z_err": "Pa", "rho_v2": "Pa", "lambda_run": "-"})
     md += ["Quasi-static alpha (F/A over centroid depth) and lambda ((F/A - alpha z)/(rho_c v^2)) from the bundled "
-           "plate runs, next to the paper's table (empty where the plate runs are not yet bundled):", "",
-           _md_table(table)]
+           f"plate runs (`plate_fits.{fmt}`, `plate_fits.csv`), next to the paper's table (empty where the plate runs "
+           "are not yet bundled):", "", _md_table(table)]
 
     # 6. sigma(gamma_s).
     tt = fitting.tensile_table(ref["tensile_runs"]) if len(ref["tensile_runs"]) else pd.DataFrame(

@@ -134,8 +134,9 @@ def export_map(plans: Sequence[MapPlan] = MAP_PLANS, *, root: Path | None = None
             r = runners.setdefault(id(plan.reference), _Runner(plan.reference, root, None))
             try:
                 st = _impact_task(plan, r, gravity, v, angle)()
-            except StageMissing:
-                missing.append(f"{gravity} bennu-gamma {plan.bennu_gamma_s:g} v_earth {v:g} angle {angle:g}")
+            except (StageMissing, DemError) as exc:  # DemError: refused before any run (bed not at rest)
+                label = f"{gravity} bennu-gamma {plan.bennu_gamma_s:g} v_earth {v:g} angle {angle:g}"
+                missing.append(label if isinstance(exc, StageMissing) else f"{label} ({exc})")
                 continue
             i, spec = st.info, st.info["impact"]
             run_id = f"impact-{st.key}"

@@ -88,6 +88,7 @@ class ReferencePlan:
     )
     t_max: tuple[tuple[str, float], ...] = (("earth", 5.0), ("moon", 5.0), ("bennu", 3.0))
     tensile: tuple[tuple[str, float], ...] = (
+        ("earth", 0.0),  # cohesionless control: the noise floor of the protocol
         ("earth", 0.1),
         ("earth", 1.0),
         ("earth", 10.0),
@@ -242,6 +243,8 @@ def export_reference(
                 stages.append(task())
             except StageMissing:
                 missing.append(label)
+            except DemError as exc:  # refused before any run (a plate too deep, a bed not at rest)
+                missing.append(f"{label} ({exc})")
 
     out = Path(out)
     if not replace:

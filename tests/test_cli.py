@@ -150,7 +150,7 @@ def test_reproduce_quick_end_to_end(tmp_path, capsys):
                     "tensile strength", "contradicts itself"):
         assert heading in report
     assert "**0**" in report  # the symbolic residual
-    for name in ("trajectory_contours", "behaviour_maps", "sigma_gamma"):
+    for name in ("trajectory_contours", "behaviour_maps", "sigma_gamma", "plate_fits", "dem_vs_drft"):
         assert (out / f"{name}.png").exists()
     crit = pd.read_csv(out / "critical_angles.csv")
     assert set(crit["gravity"]) == {"earth", "bennu"}

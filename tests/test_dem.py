@@ -160,7 +160,7 @@ def test_map_plan_rejects_bad_input():
 
 def test_export_reference_refuses_to_drop_bundled_runs_and_keeps_maps(tiny, tmp_path):
     root, bed, num, earth = tiny
-    plan = dem.ReferencePlan(bed=bed, numerics=num, plates=(), tensile=())  # the tiny bed is too shallow for plates
+    plan = dem.ReferencePlan(bed=bed, numerics=num, tensile=())
     out = tmp_path / "data"
     out.mkdir()
     pd.DataFrame({"run_id": ["impact-0123456789abcdef"]}).to_csv(out / "impact_runs.csv", index=False)
@@ -171,5 +171,7 @@ def test_export_reference_refuses_to_drop_bundled_runs_and_keeps_maps(tiny, tmp_
     assert (out / "impact_runs.csv").read_text().startswith("run_id")  # untouched
     prov = dem.export_reference(plan, root=root, out=out, replace=True)
     assert "impact earth bennu-gamma 0.0 loc 0.3" in prov["missing"]
+    # The tiny bed is too shallow for the plan's plates: listed with the reason, not fatal.
+    assert any(m.startswith("plate earth") and "below the mobile bed" in m for m in prov["missing"])
     assert (out / "maps" / "map_runs.csv").read_text() == "run_id\nimpact-x\n"
     assert earth.key in set(pd.read_csv(out / "beds.csv")["bed_id"])

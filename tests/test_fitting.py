@@ -51,3 +51,14 @@ def test_tensile_table_puts_paper_values_beside():
     assert t["sigma_paper_listed"].iloc[0] == 0.0133
     assert t["sigma_paper_fit"].iloc[1] == pytest.approx(26.93, rel=1e-3)
     assert len(PAPER_ALPHA_LAMBDA) == 4
+
+
+def test_plate_figure_line_goes_through_noise_free_runs():
+    from analysis.figures import plate_fits
+
+    runs, recs = _synthetic(2e5, 1e4, 0.9, 2000.0, [0.02, 0.5, 1.0])
+    fit = fit_plate(runs, recs, rho_c=2000.0)
+    fig = plate_fits({"synthetic": fit})
+    assert len(fig.table) == 3 and set(fig.table["series"]) == {"synthetic"}
+    x, y = fig.axes[0].get_lines()[-1].get_data()
+    np.testing.assert_allclose(np.interp(fig.table["rho_v2"], x, y), fig.table["stress_x"], rtol=1e-3)
