@@ -134,12 +134,14 @@ def calibrate(targets: Sequence[TargetTrajectory], k0: drft.Coefficients, *, fix
                              max_steps=max_steps, throw=False, options={"jac": "fwd"})
     log_k = full(sol.value)
     k = np.exp(np.asarray(log_k))
+    xz = [positions(log_k, tg, **kw) for tg in targets]
     # The fitted k must give a solve that completes for every target: a fit that ends on a
     # failed solve is reported as failed, not as a residual.
-    solved = all(bool(jnp.all(positions(log_k, tg, **kw) != FAILED_POSITION)) for tg in targets)
-    r = residuals(log_k, targets, **kw)
-    # r holds (x, z) per sample over sqrt(samples): sum r^2 / (2 per target) is the mean square.
-    rms = float(jnp.sqrt(jnp.sum(r**2) / (2 * len(targets)))) if solved else float("nan")
+    solved = all(bool(jnp.all(p != FAILED_POSITION)) for p in xz)
+    # Mean square over the (x, z) samples of each target, averaged over the targets (the
+    # weighting `residuals` gives the optimiser).
+    ms = [float(jnp.mean(jnp.sum((p - tg.xz) ** 2, axis=1))) for p, tg in zip(xz, targets, strict=True)]
+    rms = math.sqrt(sum(ms) / (2 * len(targets))) if solved else float("nan")
     return {"k_alpha": float(k[0]), "k_lam": float(k[1]), "k_coh": float(k[2]), "rms": rms,
             "converged": bool(sol.result == optx.RESULTS.successful) and solved, "solved": solved,
             "steps": int(sol.stats["num_steps"])}

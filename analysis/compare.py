@@ -167,33 +167,30 @@ def _keyed(df: pd.DataFrame) -> pd.DataFrame:
 
 
 def map_agreement(dem_map: pd.DataFrame, drft_map: pd.DataFrame) -> pd.DataFrame:
-    """How often outcomes agree [-], one row per comparison.
+    """How often outcomes agree [-], one row per comparison and Bond number.
 
     `DEM vs DRFT` rows compare the two models case by case at each gravity; `collapse` rows
-    compare two gravities of one model at equal Froude number, angle and cohesion (scaled
-    with g as the map was built), which is 1 if that model collapses under Froude and Bond
-    scaling.
+    compare two gravities of one model at equal Froude number, angle and Bond number (the
+    maps scale cohesion with g), which is 1 if that model collapses under Froude and Bond
+    scaling. `bond` is the traction Bond number rho g a / c.
     """
     d, m = _keyed(dem_map), _keyed(drft_map)
     keys = ["fr_key", "angle_key", "bo_key"]
     rows = []
-    for grav, dg in d.groupby("gravity"):
+    for (grav, _), dg in d.groupby(["gravity", "bo_key"], sort=False):
         j = dg.merge(m[m["gravity"] == grav], on=keys, suffixes=("_dem", "_drft"))
-        rows.append({"comparison": "DEM vs DRFT", "gravity": grav, "bond": _bonds(dg), "cases": len(j),
+        rows.append({"comparison": "DEM vs DRFT", "gravity": grav, "bond": float(dg["bond"].iloc[0]), "cases": len(j),
                      "agreement": float((j["outcome_dem"] == j["outcome_drft"]).mean()) if len(j) else np.nan})
     for model, frame in (("DEM", d), ("DRFT", m)):
-        gravs = list(dict.fromkeys(frame["gravity"]))
-        for i in range(len(gravs)):
-            for k in range(i + 1, len(gravs)):
-                j = frame[frame["gravity"] == gravs[i]].merge(frame[frame["gravity"] == gravs[k]], on=keys)
-                rows.append({"comparison": f"collapse {model}", "gravity": f"{gravs[i]} vs {gravs[k]}",
-                             "bond": _bonds(j.rename(columns={"bond_x": "bond"})), "cases": len(j),
-                             "agreement": float((j["outcome_x"] == j["outcome_y"]).mean()) if len(j) else np.nan})
+        for _, fb in frame.groupby("bo_key", sort=False):
+            gravs = list(dict.fromkeys(fb["gravity"]))
+            for i in range(len(gravs)):
+                for k in range(i + 1, len(gravs)):
+                    j = fb[fb["gravity"] == gravs[i]].merge(fb[fb["gravity"] == gravs[k]], on=keys)
+                    rows.append({"comparison": f"collapse {model}", "gravity": f"{gravs[i]} vs {gravs[k]}",
+                                 "bond": float(fb["bond"].iloc[0]), "cases": len(j),
+                                 "agreement": float((j["outcome_x"] == j["outcome_y"]).mean()) if len(j) else np.nan})
     return pd.DataFrame(rows)
-
-
-def _bonds(df: pd.DataFrame) -> str:
-    return ",".join(f"{b:.3g}" for b in sorted(df["bond"].unique())) if len(df) else ""
 
 
 def map_comparison_figure(dem_map: pd.DataFrame, drft_map: pd.DataFrame, *, axes=None):

@@ -48,6 +48,8 @@ def test_side_by_side_figure_has_a_column_per_model():
 def test_cases_of_different_bond_numbers_are_never_compared():
     cohesive = _frame("moon", 1.62, _on_grid(["full-stop"] * 4)).assign(bond=1e-4)
     dem = pd.concat([_frame("earth", 9.81, _on_grid(["roll-out"] * 4)), cohesive])
-    a = map_agreement(dem, dem).set_index(["comparison", "gravity"])
-    assert a.loc[("collapse DEM", "earth vs moon"), "cases"] == 0
-    assert a.loc[("DEM vs DRFT", "moon"), "agreement"] == 1.0
+    a = map_agreement(dem, dem)
+    # The two Bond numbers are separate rows, and no gravity pair shares one: no collapse rows.
+    assert not (a["comparison"] == "collapse DEM").any()
+    assert sorted(a.loc[a["comparison"] == "DEM vs DRFT", "bond"]) == [1e-4, float("inf")]
+    assert (a["agreement"] == 1.0).all()
