@@ -44,11 +44,13 @@ class TargetTrajectory(eqx.Module):
     def from_table(t, x, z, u, w, *, radius: float, g: float, omega=None) -> TargetTrajectory:
         """From SI columns (s, m, m/s, rad/s), e.g. a DEM `trajectory.csv`."""
         tu, vu = math.sqrt(radius / g), math.sqrt(g * radius)
-        t = (np.asarray(t) - t[0]) / tu
-        x = (np.asarray(x) - x[0]) / radius
-        z = np.asarray(z) / radius
-        om = 0.0 if omega is None else float(np.asarray(omega)[0]) * tu
-        y0 = np.array([0.0, z[0], 0.0, float(u[0]) / vu, float(w[0]) / vu, om, 0.0, 0.0])
+        # Plain arrays first: a pandas column's [0] would be a label, not the first sample.
+        t, x, z, u, w = (np.asarray(c, dtype=float) for c in (t, x, z, u, w))
+        t = (t - t[0]) / tu
+        x = (x - x[0]) / radius
+        z = z / radius
+        om = 0.0 if omega is None else float(np.asarray(omega, dtype=float)[0]) * tu
+        y0 = np.array([0.0, z[0], 0.0, u[0] / vu, w[0] / vu, om, 0.0, 0.0])
         return TargetTrajectory(jnp.asarray(t), jnp.asarray(np.column_stack([x, z])), jnp.asarray(y0))
 
 
@@ -159,5 +161,7 @@ def to_si(k_alpha: float, k_lam: float, k_coh: float, *, g: float, impactor: drf
     imp = impactor or drft.Impactor()
     rho_c = drft.Medium().critical_density if critical_density is None else critical_density
     zeta = k_alpha * math.pi * imp.density * drft.EARTH_GRAVITY
-    return {"zeta_earth": zeta, "alpha_x": zeta * g / drft.EARTH_GRAVITY * drft.li2013_plate_drag_generic(),
-            "lambda": k_lam * math.pi * imp.density / rho_c, "cohesion": k_coh * math.pi * imp.density * g * imp.radius}
+    return {"zeta_earth": float(zeta),
+            "alpha_x": float(zeta * g / drft.EARTH_GRAVITY * drft.li2013_plate_drag_generic()),
+            "lambda": float(k_lam * math.pi * imp.density / rho_c),
+            "cohesion": float(k_coh * math.pi * imp.density * g * imp.radius)}

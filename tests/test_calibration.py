@@ -90,3 +90,15 @@ def test_failed_solve_gives_the_failed_position_not_an_error(target):
     p = jnp.log(jnp.array([k.k_alpha, k.k_lam, k.k_coh]))
     xz = positions(p, tg, max_steps=3)
     assert bool(jnp.all(xz == FAILED_POSITION))
+
+
+def test_from_table_takes_pandas_columns_with_any_index():
+    import numpy as np
+    import pandas as pd
+
+    t = pd.DataFrame({"t": [1.0, 1.1, 1.2], "x": [0.5, 0.6, 0.7], "z": [0.01, 0.008, 0.007],
+                      "u": [1.0, 0.9, 0.8], "w": [-0.5, -0.4, -0.3]}, index=[40, 41, 42])
+    tg = TargetTrajectory.from_table(t.t, t.x, t.z, t.u, t.w, radius=0.01, g=9.81)
+    np.testing.assert_allclose(tg.t, (t.t.to_numpy() - 1.0) / np.sqrt(0.01 / 9.81))
+    np.testing.assert_allclose(tg.xz[:, 0], (t.x.to_numpy() - 0.5) / 0.01)
+    assert float(tg.y0[3]) == pytest.approx(1.0 / np.sqrt(9.81 * 0.01))
