@@ -76,11 +76,11 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--export-only", action="store_true", help="compute nothing; export the cached stages")
     r.add_argument("--replace", action="store_true",
                    help="export even if that drops bundled runs the cache does not hold")
-    mp = dsub.add_parser("map", help="the DEM behaviour maps (speed x angle; resumable; about two hours)",
+    mp = dsub.add_parser("map", help="the DEM behaviour maps (speed x angle; resumable; hours)",
                          description="Compute the DEM behaviour map's missing impacts (cached like the reference) "
                                      "and export them to the bundled data folder's maps/.")
     mp.add_argument("--gravity", nargs="+", choices=["earth", "moon", "bennu"], default=None,
-                    help="gravities (default: earth moon)")
+                    help="only these gravities (default: each map's own)")
     mp.add_argument("--ranks", type=_positive_int("ranks"), default=2, help="MPI ranks (default 2)")
     mp.add_argument("--cache", type=Path, default=None, help="stage cache folder")
     mp.add_argument("--out", type=Path, default=None, help="output folder (default: the bundled maps folder)")

@@ -225,13 +225,13 @@ def export_reference(
 ) -> dict:
     """Write the tables of every completed stage of `plan` to `out`; return the provenance.
 
+    Stages not yet computed are listed under `missing` in `provenance.json`. Nothing is
+    computed here: stages are looked up in the cache with the same hashes `run_reference`
+    uses, so a stage is found only if it is complete. A `maps/` folder in `out` is kept.
+
     Raises:
         DemError: `out` already holds runs that the cache does not (a fresh machine, another
             cache folder) and `replace` is False: exporting would lose them.
-
-    Stages not yet computed are listed under `missing` in `provenance.json`. Nothing is
-    computed here: stages are looked up in the cache with the same hashes `run_reference`
-    uses, so a stage is found only if it is complete.
     """
     root = Path(root) if root is not None else cache_root()
     stages: list[Stage] = []
