@@ -19,12 +19,20 @@ from pathlib import Path
 import pandas as pd
 
 from drft._errors import ParameterError
-from drft._presets import GRAVITY, bond, froude, froude_scaled_speed, gravity_name
+from drft._presets import GRAVITY, froude_scaled_speed
 
 from ._engine import DemError
 from ._params import ImpactSpec, as_record
 from ._pipeline import Stage, StageMissing, cache_root, lookup_only, run_impact
-from ._reference import DATA_DIR, REFERENCE_PLAN, ReferencePlan, _Runner, machine_record, swap_folder
+from ._reference import (
+    DATA_DIR,
+    REFERENCE_PLAN,
+    ReferencePlan,
+    _Runner,
+    impact_record,
+    machine_record,
+    swap_folder,
+)
 
 __all__ = ["MapPlan", "MAP_PLANS", "run_map", "export_map", "MAP_DIR"]
 
@@ -138,21 +146,12 @@ def export_map(plans: Sequence[MapPlan] = MAP_PLANS, *, root: Path | None = None
                 label = f"{gravity} bennu-gamma {plan.bennu_gamma_s:g} v_earth {v:g} angle {angle:g}"
                 missing.append(label if isinstance(exc, StageMissing) else f"{label} ({exc})")
                 continue
-            i, spec = st.info, st.info["impact"]
-            run_id = f"impact-{st.key}"
-            t = pd.read_csv(st.path / "trajectory.csv")
-            t = t.iloc[:: plan.keep_every]
-            t.insert(0, "run_id", run_id)
+            row = {**impact_record(st), "speed_earth": v}
+            t = pd.read_csv(st.path / "trajectory.csv").iloc[:: plan.keep_every]
+            t.insert(0, "run_id", row["run_id"])
             traj.append(t)
-            walls[st.key] = i["wall_s"]
-            runs.append({
-                "run_id": run_id, "bed_id": i["parent"], "gravity": gravity_name(st.g), "g": st.g,
-                "gamma_s": st.gamma_s, "bond": bond(st.gamma_s, st.g), "location": spec["location"],
-                "speed_earth": v, "speed": spec["speed"], "froude": froude(spec["speed"], st.g),
-                "angle_deg": spec["angle_deg"], "radius": spec["radius"], "surface_height": i["surface_height"],
-                "u0": i["u0"], "w0": i["w0"], "dt": i["dt"], "rows": i["rows"], "t_end": i["t_end"],
-                "t_unit": i["t_unit"], "bed_ke_fraction": i["bed_ke_fraction"], "wall_s": i["wall_s"],
-            })
+            walls[st.key] = row["wall_s"]
+            runs.append(row)
     out = Path(out)
     tmp = out.parent / f".{out.name}.tmp{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)

@@ -285,20 +285,10 @@ def export_reference(
     for st in stages:
         i = st.info
         if st.kind == "impact":
-            spec = i["impact"]
-            run_id = f"impact-{st.key}"
             t = pd.read_csv(st.path / "trajectory.csv")
-            t.insert(0, "run_id", run_id)
+            t.insert(0, "run_id", f"impact-{st.key}")
             traj.append(t)
-            impacts.append({
-                "run_id": run_id, "bed_id": i["parent"], "gravity": gravity_name(st.g), "g": st.g,
-                "gamma_s": st.gamma_s, "bond": bond(st.gamma_s, st.g), "location": spec["location"],
-                "speed": spec["speed"], "froude": froude(spec["speed"], st.g), "angle_deg": spec["angle_deg"],
-                "radius": spec["radius"], "surface_height": i["surface_height"], "release_x": i["release_x"],
-                "release_z": i["release_z"], "u0": i["u0"], "w0": i["w0"], "dt": i["dt"], "rows": i["rows"],
-                "t_end": i["t_end"], "t_unit": i["t_unit"], "bed_ke_fraction": i["bed_ke_fraction"],
-                "wall_s": i["wall_s"],
-            })
+            impacts.append(impact_record(st))
         elif st.kind == "plate":
             run_id = f"plate-{st.key}"
             t = pd.read_csv(st.path / "plate.csv")
@@ -348,6 +338,20 @@ def export_reference(
     (tmp / "provenance.json").write_text(json.dumps(provenance, indent=2, default=str))
     swap_folder(tmp, out)
     return provenance
+
+
+def impact_record(st: Stage) -> dict:
+    """One row of `impact_runs.csv` (and of the maps' `map_runs.csv`) for an impact stage (SI)."""
+    i, spec = st.info, st.info["impact"]
+    return {
+        "run_id": f"impact-{st.key}", "bed_id": i["parent"], "gravity": gravity_name(st.g), "g": st.g,
+        "gamma_s": st.gamma_s, "bond": bond(st.gamma_s, st.g), "location": spec["location"],
+        "speed": spec["speed"], "froude": froude(spec["speed"], st.g), "angle_deg": spec["angle_deg"],
+        "radius": spec["radius"], "surface_height": i["surface_height"], "release_x": i["release_x"],
+        "release_z": i["release_z"], "u0": i["u0"], "w0": i["w0"], "dt": i["dt"], "rows": i["rows"],
+        "t_end": i["t_end"], "t_unit": i["t_unit"], "bed_ke_fraction": i["bed_ke_fraction"],
+        "wall_s": i["wall_s"],
+    }
 
 
 def machine_record(command: str) -> dict:
