@@ -12,9 +12,11 @@ from ._params import (
     ImpactSpec,
     Numerics,
     PlateSpec,
+    Protocol,
     TensileSpec,
     burns_time_step,
     hertz_collision_time,
+    similarity_groups,
     stable_hash,
     time_step,
 )
@@ -28,6 +30,8 @@ from ._pipeline import (
     run_plate,
     run_tensile,
     settle_bed,
+    similar_bed,
+    similar_material,
     surface_profile,
 )
 from ._reference import DATA_DIR, REFERENCE_PLAN, ReferencePlan, export_reference, run_reference
@@ -43,6 +47,7 @@ __all__ = [
     "MapPlan",
     "Numerics",
     "PlateSpec",
+    "Protocol",
     "REFERENCE_PLAN",
     "SURFACE_CONTACT_HEIGHT",
     "ReferencePlan",
@@ -68,7 +73,10 @@ __all__ = [
     "run_reference",
     "run_tensile",
     "settle_bed",
+    "similar_bed",
+    "similarity_groups",
     "stable_hash",
+    "similar_material",
     "surface_profile",
     "time_step",
 ]

@@ -81,7 +81,6 @@ def run_deck(
     deck: Path,
     *,
     ranks: int = 1,
-    total_steps: int | None = None,
     progress: Callable[[int], None] | None = None,
     poll_s: float = 1.0,
 ) -> None:
@@ -90,7 +89,6 @@ def run_deck(
     Arguments:
         deck: the input file; its log goes to `deck.with_suffix('.log')`.
         ranks: MPI ranks (the deck itself sets `processors * 1 1`).
-        total_steps: expected number of steps, for progress only.
         progress: called with the latest thermo step read from the log.
         poll_s: how often the log is read for progress [s].
 

@@ -9,8 +9,7 @@ DRFT sweep does, so a DEM map and a DRFT map share their grid and table schema.
 from __future__ import annotations
 
 import json
-import os
-import shutil
+import tempfile
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
@@ -25,10 +24,13 @@ from ._engine import DemError
 from ._params import ImpactSpec, as_record
 from ._pipeline import Stage, StageMissing, cache_root, lookup_only, run_impact
 from ._reference import (
+    COLUMN_UNITS,
     DATA_DIR,
     REFERENCE_PLAN,
     ReferencePlan,
     _Runner,
+    classifier_version,
+    guard_bundled,
     impact_record,
     machine_record,
     swap_folder,
@@ -51,7 +53,8 @@ class MapPlan:
         speeds_earth: Earth impact speeds [m/s]; v* = v sqrt(g*/g_E) elsewhere (equal Fr).
         angles_deg: impact angles from the horizontal [deg].
         location: release x as a fraction of the bed width [-].
-        t_max: longest run per gravity, in sqrt(a/g).
+        t_max: impact run length [sqrt(a/g)], the same at every gravity (None: the
+            reference plan's).
         keep_every: bundle every n-th trajectory sample (the stage keeps them all).
     """
 
@@ -61,7 +64,7 @@ class MapPlan:
     speeds_earth: tuple[float, ...] = (1.0, 2.0, 3.0, 4.5, 6.0)
     angles_deg: tuple[float, ...] = (20.0, 30.0, 40.0, 50.0, 60.0, 70.0)
     location: float = 0.3
-    t_max: tuple[tuple[str, float], ...] = (("earth", 5.0), ("moon", 5.0), ("bennu", 3.0))
+    t_max: float | None = None
     keep_every: int = 2
 
     def __post_init__(self) -> None:
@@ -95,7 +98,7 @@ def _impact_task(plan: MapPlan, r: _Runner, gravity: str, v_earth: float, angle:
     def go() -> Stage:
         g = GRAVITY[gravity]
         spec = ImpactSpec(speed=froude_scaled_speed(v_earth, g), angle_deg=angle, location=plan.location,
-                          t_max=dict(plan.t_max)[gravity])
+                          t_max=plan.reference.t_max if plan.t_max is None else plan.t_max)
         bed = r.bed(gravity, plan.reference.gamma_s(gravity, plan.bennu_gamma_s))
         return run_impact(bed, plan.reference.bed, plan.reference.numerics, spec, root=r.root, progress=r.progress)
     return go
@@ -131,9 +134,14 @@ def run_map(plans: Sequence[MapPlan] = MAP_PLANS, *, root: Path | None = None,
 
 
 def export_map(plans: Sequence[MapPlan] = MAP_PLANS, *, root: Path | None = None, out: Path = MAP_DIR,
-               command: str = "drft dem map") -> dict:
+               command: str = "drft dem map", replace: bool = False) -> dict:
     """Write the maps' completed impacts to `out` (`map_runs.csv`, `map_trajectories.csv`,
-    `provenance.json`); nothing is computed. Returns the provenance (with `missing`)."""
+    `provenance.json`); nothing is computed. Returns the provenance (with `missing`).
+
+    Raises:
+        DemError: `out` already holds map runs that the cache does not (a fresh machine, an
+            empty cache) and `replace` is False: exporting would lose them.
+    """
     root = Path(root) if root is not None else cache_root()
     runners: dict[int, _Runner] = {}
     runs, traj, missing, walls = [], [], [], {}
@@ -153,15 +161,17 @@ def export_map(plans: Sequence[MapPlan] = MAP_PLANS, *, root: Path | None = None
             walls[st.key] = row["wall_s"]
             runs.append(row)
     out = Path(out)
-    tmp = out.parent / f".{out.name}.tmp{os.getpid()}"
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir(parents=True)
+    if not replace:
+        guard_bundled(out, ["map_runs"], {r["run_id"] for r in runs}, root)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
     pd.DataFrame(runs).to_csv(tmp / "map_runs.csv", index=False, float_format="%.9g")
     (pd.concat(traj, ignore_index=True) if traj else pd.DataFrame()).to_csv(
         tmp / "map_trajectories.csv", index=False, float_format="%.7g")
     provenance = {
         **machine_record(command), "plans": [as_record(p) for p in plans], "wall_s_total": sum(walls.values()),
         "missing": missing, "units": "SI: m, s; trajectories every keep_every-th sample of the stage",
+        "classifier": classifier_version(), "columns": COLUMN_UNITS,
     }
     (tmp / "provenance.json").write_text(json.dumps(provenance, indent=2, default=str))
     swap_folder(tmp, out)

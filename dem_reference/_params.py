@@ -17,6 +17,7 @@ from drft._presets import IMPACTOR_RADIUS, PAPER_MATERIAL, GrainMaterial
 
 __all__ = [
     "BedSpec",
+    "Protocol",
     "Numerics",
     "ImpactSpec",
     "PlateSpec",
@@ -25,12 +26,73 @@ __all__ = [
     "hertz_collision_time",
     "time_step",
     "stable_hash",
+    "similarity_groups",
 ]
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """The preparation and run protocol, every number dimensionless.
+
+    Material constants (E, nu, mu, eta_n0, gamma_s) are the only dimensional inputs of the
+    DEM; everything the pipeline adds is written here in the units of the stage's own
+    gravity g: durations in the grain time t_g = sqrt(r_mean / g), damping rates in 1/t_g,
+    speeds in sqrt(g r_mean). Two runs whose groups agree (the similarity-preserving null
+    control) then run the same LAMMPS equations in scaled variables.
+
+    Attributes:
+        settle_min, settle_max: shortest and longest damped settling after the pour [t_g].
+        gravity_ramp: duration of a linear gravity change, in t_g of the new gravity [t_g]
+            (elastic unloading is much faster than t_g, so this is quasi-static).
+        cohesion_levels: gamma_s is switched on in this many equal steps [-], each lasting
+            two cohesive times sqrt(r m / max(4 pi gamma_s R, m g)) (a ratio fixed by the
+            grain Bond number, so it scales too).
+        relax_max: longest damped relaxation of one round of relaxation to rest [t_g].
+        hold: undamped window at the end of every bed stage over which rest is checked
+            [t_g]; a bed that moves faster than `rest_speed` during it gets another damped
+            round (at most 4 rounds).
+        prep_damping: extra viscous damping rate of translation and rotation while a bed
+            is prepared, removed before any measurement [1/t_g] (Earth: 1/t_g = 90 1/s).
+        rest_speed: a bed is at rest when its rms grain speed (translation and disc
+            rotation: sqrt(2 KE / M) with I = m r^2 / 2) stays at or below this over the
+            whole `hold` window [sqrt(g r_mean)]; 2.5e-3 sqrt(g r_mean) = 1e-3 sqrt(g a)
+            for the paper's disc, a bed kinetic energy ~1e-7 of the Fr 5.5 impactor's.
+        damped_target: damped stages stop at `damped_target` x `rest_speed` [-] (margin
+            for the undamped hold).
+    """
+
+    settle_min: float = 5.0
+    settle_max: float = 300.0
+    gravity_ramp: float = 0.5
+    cohesion_levels: int = 10
+    relax_max: float = 60.0
+    hold: float = 2.0
+    prep_damping: float = 1.0
+    rest_speed: float = 2.5e-3
+    damped_target: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name in ("settle_min", "settle_max", "gravity_ramp", "relax_max", "hold",
+                     "rest_speed", "damped_target"):
+            check_positive(name, getattr(self, name))
+        check_range("prep_damping", self.prep_damping, 0, math.inf, hi_open=True, unit="1/t_g")
+        if not (isinstance(self.cohesion_levels, int) and self.cohesion_levels >= 1):
+            raise ParameterError("cohesion_levels", self.cohesion_levels, "integer >= 1")
 
 
 @dataclass(frozen=True)
 class BedSpec:
     """A periodic 2D bed of polydisperse discs on a frictional floor.
+
+    LAMMPS integrates 2D discs, but its contact forces (Hertz, DMT, damping) are those of
+    point contacts between bodies of finite extent: a disc of radius r stands for a rod of
+    out-of-plane length `length` L and mass rho pi r^2 L (the impactor too). Every
+    grain-scale group depends on L: stiffness Pi_E = E* / (rho g L), the grain Bond
+    number, impact overlaps (`dem_similarity.md`). `set ... density/disc 2600` alone,
+    what the paper's decks imply, means L = 1 m; the paper's tensile normalisation
+    (force / (bed length x nominal grain diameter)) implies L = 2 r_mean = 2.4 mm, and its
+    plate area (2.5 cm^2 for a 25 mm plate) implies 10 mm. The default is 1 m; the
+    reference also holds the disagreement case at L = 2 r_mean.
 
     Attributes:
         n_grains: number of grains [-].
@@ -40,11 +102,9 @@ class BedSpec:
         fixed_layer: grains whose centre lies below this height are frozen after settling
             (the paper's fixed bottom rows) [m].
         box_height: minimum height of the simulation box; it grows to keep ejecta [m].
-        ke_ratio: settling stops when the mean kinetic energy per grain falls below
-            ke_ratio * m_mean g r_mean [-].
-        prep_damping: extra viscous damping rate while settling and switching cohesion on,
-            removed before any measurement [1/s].
+        length: out-of-plane length L of every grain and of the impactor [m].
         material: grain material (paper Eq. 1 and Table grain_mat_prop).
+        protocol: the dimensionless preparation protocol.
     """
 
     n_grains: int = 1200
@@ -54,9 +114,9 @@ class BedSpec:
     seed: int = 20261214
     fixed_layer: float = 3.6e-3
     box_height: float = 0.30
-    ke_ratio: float = 1e-5
-    prep_damping: float = 100.0
+    length: float = 1.0
     material: GrainMaterial = field(default_factory=lambda: PAPER_MATERIAL)
+    protocol: Protocol = field(default_factory=Protocol)
 
     def __post_init__(self) -> None:
         if not (isinstance(self.n_grains, int) and self.n_grains >= 2):
@@ -65,8 +125,7 @@ class BedSpec:
         check_positive("r_min", self.r_min, "m")
         check_range("r_max", self.r_max, self.r_min, math.inf, hi_open=True, unit="m")
         check_positive("box_height", self.box_height, "m")
-        check_positive("ke_ratio", self.ke_ratio)
-        check_range("prep_damping", self.prep_damping, 0, math.inf, hi_open=True, unit="1/s")
+        check_positive("length", self.length, "m")
         if self.width < 4 * self.r_max:
             raise ParameterError("width", self.width, f">= 4 r_max = {4 * self.r_max:g} m")
 
@@ -75,39 +134,49 @@ class BedSpec:
         """Mean grain radius [m]."""
         return 0.5 * (self.r_min + self.r_max)
 
+    @property
+    def areal_density(self) -> float:
+        """rho L, the value LAMMPS's `density/disc` takes [kg/m^2]."""
+        return self.material.density * self.length
+
     def disc_mass(self, r: float) -> float:
-        """Mass of a grain of radius r with LAMMPS's 2D `density/disc` [kg per m]."""
-        return self.material.density * math.pi * r**2
+        """Mass of a disc (rod) of radius r and length L [kg]."""
+        return self.areal_density * math.pi * r**2
+
+    def grain_time(self, g: float) -> float:
+        """t_g = sqrt(r_mean / g) [s]."""
+        return math.sqrt(self.r_mean / g)
 
 
 @dataclass(frozen=True)
 class Numerics:
-    """Numerical settings of a DEM run.
+    """Numerical settings of a DEM run, dimensionless so that they scale with g.
 
     Attributes:
         steps_per_collision: time step = Hertz collision time of the smallest grain pair at
             the run's reference speed over this number [-].
         max_kick: largest velocity the DMT pull-off may give the lightest grain in one
-            step [m/s]; with extreme cohesion this, not the elastic time, sets the step
-            (notes section 5: 1 us blew a 15,640 J/m^2 bed up, 0.2 us did not).
-        dt_max: upper bound on the time step [s].
+            step [sqrt(g r_mean)]; with extreme cohesion this, not the elastic time, sets
+            the step (notes section 5: on Earth 1 us blew a 15,640 J/m^2 bed up, 0.2 us
+            did not; 0.028 sqrt(g r) is the 3 mm/s that worked there).
+        dt_max: upper bound on the time step [t_g] (5e-4 t_g = 5.5 us on Earth).
         ranks: MPI ranks (`processors * 1 1`).
-        skin: neighbour-list skin [m].
+        skin: neighbour-list skin [r_mean].
     """
 
     steps_per_collision: float = 50.0
-    max_kick: float = 3e-3
-    dt_max: float = 5e-6
+    max_kick: float = 0.028
+    dt_max: float = 5e-4
     ranks: int = 1
-    skin: float = 0.4e-3
+    skin: float = 1.0 / 3.0
 
     def __post_init__(self) -> None:
         check_positive("steps_per_collision", self.steps_per_collision)
-        check_positive("max_kick", self.max_kick, "m/s")
-        check_positive("dt_max", self.dt_max, "s")
+        check_positive("max_kick", self.max_kick, "sqrt(g r_mean)")
+        check_positive("dt_max", self.dt_max, "t_g")
         if not (isinstance(self.ranks, int) and self.ranks >= 1):
             raise ParameterError("ranks", self.ranks, "integer >= 1")
-        check_positive("skin", self.skin, "m")
+        check_positive("skin", self.skin, "r_mean")
 
 
 @dataclass(frozen=True)
@@ -127,6 +196,9 @@ class ImpactSpec:
         rest_speed: the run stops when the disc is slower than rest_speed sqrt(g a) [-].
         escape_height: the run stops when the disc's lowest point is this many radii
             above the surface and rising [-].
+        impactor_cohesion: whether the disc-grain contact carries the bed's DMT cohesion
+            (True: one `pair_coeff * *` for every pair, what the paper implies; False:
+            Hertz without adhesion between disc and grains, a control of that assumption).
     """
 
     speed: float
@@ -139,6 +211,7 @@ class ImpactSpec:
     t_max: float = 5.0
     rest_speed: float = 0.02
     escape_height: float = 1.0
+    impactor_cohesion: bool = True
 
     def __post_init__(self) -> None:
         check_positive("speed", self.speed, "m/s")
@@ -230,21 +303,54 @@ def hertz_collision_time(m_eff: float, r_eff: float, speed: float, e_eff: float)
     return 2.9432 * delta_max / speed
 
 
-def time_step(bed: BedSpec, numerics: Numerics, v_ref: float, gamma_s: float) -> float:
+def time_step(bed: BedSpec, numerics: Numerics, v_ref: float, gamma_s: float, g: float) -> float:
     """The run's time step [s]: elastic collisions, cohesive kicks, and `dt_max`.
+
+    Computed in the bed's own units (length r_mean, time t_g, mass rho L r_mean^2) and
+    multiplied by t_g at the end, so runs whose groups agree get steps in the exact ratio
+    of their time units (bit for bit when the gravities differ by a power of 4).
 
     Arguments:
         v_ref: the largest relative speed expected in the run [m/s].
         gamma_s: surface energy density of the run [J/m^2].
+        g: gravity of the run [m/s^2].
     """
-    r = bed.r_min
-    m = bed.disc_mass(r)
-    t_c = hertz_collision_time(0.5 * m, 0.5 * r, v_ref, bed.material.effective_modulus)
-    dt = min(t_c / numerics.steps_per_collision, numerics.dt_max)
+    r0, m0 = bed.r_mean, bed.areal_density * bed.r_mean**2
+    r = bed.r_min / r0
+    m = bed.disc_mass(bed.r_min) / m0
+    e_star = bed.material.effective_modulus / (bed.areal_density * g)  # Pi_E
+    v = v_ref / math.sqrt(g * r0)
+    dt = min(hertz_collision_time(0.5 * m, 0.5 * r, v, e_star) / numerics.steps_per_collision, numerics.dt_max)
     if gamma_s > 0:
-        pull_off = 4.0 * math.pi * gamma_s * 0.5 * r
+        pull_off = 4.0 * math.pi * (gamma_s / (bed.areal_density * g * r0)) * 0.5 * r
         dt = min(dt, m * numerics.max_kick / pull_off)
-    return dt
+    return dt * bed.grain_time(g)
+
+
+def similarity_groups(bed: BedSpec, g: float, gamma_s: float, radius: float = IMPACTOR_RADIUS,
+                      dt: float | None = None) -> dict:
+    """The dimensionless groups of a DEM run (`dem_similarity.md`), JSON-ready.
+
+    Returns:
+        `pi_e` = E* / (rho g L) (E* of two grains), `pi_eta` = eta_n0 sqrt(a/g),
+        `bond_dem` = rho g a^2 / gamma_s (None when gamma_s = 0), `adhesion_elastic` =
+        gamma_s / (E* R) with R = r_mean / 2, `length` L [m], `length_over_a`,
+        `r_mean_over_a`, and `dt_over_t` = dt / sqrt(a/g) when `dt` [s] is given.
+    """
+    m = bed.material
+    e_star = m.effective_modulus
+    out = {
+        "pi_e": e_star / (m.density * g * bed.length),
+        "pi_eta": m.eta_n0 * math.sqrt(radius / g),
+        "bond_dem": m.density * g * radius**2 / gamma_s if gamma_s > 0 else None,
+        "adhesion_elastic": gamma_s / (e_star * 0.5 * bed.r_mean),
+        "length": bed.length,
+        "length_over_a": bed.length / radius,
+        "r_mean_over_a": bed.r_mean / radius,
+    }
+    if dt is not None:
+        out["dt_over_t"] = dt / math.sqrt(radius / g)
+    return out
 
 
 def _plain(obj):

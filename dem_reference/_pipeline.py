@@ -11,11 +11,14 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
+import dataclasses
 import json
 import math
 import os
 import shutil
+import tempfile
 import time
+import uuid
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -106,6 +109,17 @@ class Stage:
         return float(self.info.get("gamma_s", 0.0))
 
 
+def _read_stage_record(done: Path) -> dict | None:
+    """The stage record, or None when it is truncated, not JSON or lacks its keys."""
+    try:
+        info = json.loads(done.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return None
+    if not isinstance(info, dict) or not {"kind", "key", "wall_s"} <= set(info):
+        return None
+    return info
+
+
 def _stage(
     kind: str,
     record: dict,
@@ -121,13 +135,22 @@ def _stage(
     final = root / f"{kind}-{key}"
     done = final / "stage.json"
     if done.exists():
-        return Stage(kind, key, final, json.loads(done.read_text()))
+        info = _read_stage_record(done)
+        if info is not None:
+            return Stage(kind, key, final, info)
+        # A damaged record (truncated, hand-edited): the stage counts as missing and is
+        # redone; the damaged folder is kept aside for inspection.
+        if _LOOKUP_ONLY.get():
+            raise StageMissing(f"{kind}-{key} (damaged stage.json)")
+        aside = root / f".{kind}-{key}.corrupt-{uuid.uuid4().hex[:8]}"
+        final.rename(aside)
     if _LOOKUP_ONLY.get():
         raise StageMissing(f"{kind}-{key}")
-    root.mkdir(parents=True, exist_ok=True)
-    tmp = root / f".{kind}-{key}.tmp{os.getpid()}"
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir()
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{kind}-{key}.tmp-", dir=root))
+    except OSError as exc:
+        raise DemError(f"cannot write the DEM cache {root}: {exc.strerror or exc}") from None
     deck_text, total = build(tmp)
     deck = tmp / "in.lammps"
     deck.write_text(deck_text)
@@ -137,7 +160,6 @@ def _stage(
         run_deck(
             deck,
             ranks=numerics.ranks,
-            total_steps=total,
             progress=(lambda s: progress(label, s, total)) if progress else None,
         )
         results = finish(tmp)
@@ -147,13 +169,16 @@ def _stage(
         shutil.rmtree(failed, ignore_errors=True)
         tmp.rename(failed)
         raise
-    info = {**record, "kind": kind, "key": key, "wall_s": time.time() - t0, **results}
+    info = {**record, "kind": kind, "key": key, "wall_s": time.time() - t0, "steps": total, **results}
     info["date"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
     (tmp / "stage.json").write_text(json.dumps(info, indent=2, default=str))
-    if final.exists():  # a concurrent run finished the same stage first
-        shutil.rmtree(tmp)
-    else:
-        tmp.rename(final)
+    try:
+        tmp.rename(final)  # atomic; fails if a concurrent run finished the same stage first
+    except OSError:
+        if _read_stage_record(done) is None:
+            raise
+        shutil.rmtree(tmp, ignore_errors=True)
+        info = _read_stage_record(done)
     if progress:
         progress(label, total, total)
     return Stage(kind, key, final, info)
@@ -197,7 +222,8 @@ def local_surface(
     return float(np.median(h[sel] if sel.any() else h[np.isfinite(h)]))
 
 
-def _bed_results(path: Path, bed: BedSpec, g: float, ke_log: str = "ke.txt") -> dict:
+def _bed_results(path: Path, bed: BedSpec, g: float) -> dict:
+    """Packing, surface, kinetic energy and the rest record of a finished bed stage."""
     grains = read_dump(path / "bed.dump")
     grains = grains[grains["type"] == 1]
     xc, h = surface_profile(grains, bed.width, 2 * bed.r_max)
@@ -207,47 +233,98 @@ def _bed_results(path: Path, bed: BedSpec, g: float, ke_log: str = "ke.txt") -> 
     y = grains["y"].to_numpy()
     sel = (y > lo) & (y < hi)
     packing = float(np.sum(np.pi * grains["radius"].to_numpy()[sel] ** 2) / (bed.width * (hi - lo)))
-    ke = float(np.loadtxt(path / ke_log, ndmin=1)[-1]) if (path / ke_log).exists() else math.nan
+    hold = np.loadtxt(path / "hold.txt", ndmin=2, comments="#")
+    v_unit = math.sqrt(g * bed.r_mean)
+    rms = hold[:, 1] / v_unit
     m = bed.disc_mass(bed.r_mean)
+    ke = float(np.loadtxt(path / "ke.txt", ndmin=1)[-1])
+    rounds = path / "rounds.txt"
     return {
+        "rest_rounds": int(float(rounds.read_text().split()[0])) if rounds.exists() else 0,
         "n_grains": int(len(grains)),
         "surface_height": surface,
         "surface_roughness": float(np.nanstd(h)),
         "packing_fraction": packing,
+        "bed_depth": surface - bed.fixed_layer,
         "ke_per_grain": ke,
         "ke_ratio_final": ke / (m * g * bed.r_mean),
+        # The rest criterion (Protocol.rest_speed), over the undamped hold window.
+        "rest_rms_max": float(rms.max()),
+        "rest_rms_final": float(rms[-1]),
+        "rest_limit": bed.protocol.rest_speed,
+        "rest_window": bed.protocol.hold,
+        "at_rest": bool(rms.max() <= bed.protocol.rest_speed),
     }
 
 
-def _ke_threshold(bed: BedSpec, g: float) -> float:
-    return bed.ke_ratio * bed.disc_mass(bed.r_mean) * g * bed.r_mean
-
-
-def _damping_fix(bed: BedSpec, group: str) -> str:
-    """Extra preparation damping of translation and rotation at rate `bed.prep_damping`.
+def _damping_fix(bed: BedSpec, group: str, g: float) -> str:
+    """Extra preparation damping of translation and rotation at rate `prep_damping` / t_g.
 
     Translation alone is not enough: without rolling resistance, grains keep spinning
     after cohesion comes in (seen on Bennu: rotational energy 700 times the
     translational, about 10 % of the impactor's), so rotation is damped too.
     """
+    rate = bed.protocol.prep_damping / bed.grain_time(g)
     m = bed.disc_mass(bed.r_mean)
-    b = bed.prep_damping * m  # drag [kg/s per m]: rate = b / m
-    b_rot = bed.prep_damping * 0.5 * m * bed.r_mean**2  # rate = b_rot / I
-    return f"fix visc {group} viscous {b:.6g}\nfix viscrot {group} viscous/sphere {b_rot:.6g}"
+    b = rate * m  # drag [kg/s]: rate = b / m
+    b_rot = rate * 0.5 * m * bed.r_mean**2  # rate = b_rot / I, I = m r^2 / 2
+    return f"fix visc {group} viscous {D.fmt(b)}\nfix viscrot {group} viscous/sphere {D.fmt(b_rot)}"
 
 
-def _grav_time(bed: BedSpec, g: float) -> float:
-    return math.sqrt(bed.r_mean / g)
+def _undamp() -> str:
+    return "unfix visc\nunfix viscrot"
 
 
-def _finish_bed_lines(out: str = "bed") -> str:
-    return "\n".join(
+def _relax_to_rest(bed: BedSpec, g: float, dt: float, group: str, relax_steps: int,
+                   rounds: int = 4) -> tuple[str, int]:
+    """Relax until the bed passes the rest criterion, then write it.
+
+    Each round relaxes with the preparation damping on (already on at entry) down to the
+    damped target (at most `relax_steps`), removes the damping and holds the bed undamped
+    for `hold` t_g while recording its rms speed; the hold stops as soon as the speed
+    exceeds the limit, and the next round begins. After `rounds` the bed is written as it
+    is: its record then says `at_rest: false` and impacts refuse it.
+    Ends with the bed's restart, data file and dump.
+    """
+    limit = bed.protocol.rest_speed * math.sqrt(g * bed.r_mean)
+    hold = D.steps(bed.protocol.hold * bed.grain_time(g), dt)
+    every = max(1, hold // 200)
+    lines = "\n".join(
         [
+            f"variable rround loop {rounds}",
+            "label rest_round",
+            D.settle_until("damped", _rest_target(bed, g), 0, relax_steps),
+            _undamp(),
+            f"fix holdrec all ave/time {every} 1 {every} v_vrms file hold.txt",
+            f"variable holdbad equal v_vrms>{D.fmt(limit)}",
+            f"fix holdhalt all halt {every} v_holdbad > 0.5 error continue message no",
+            "variable hold0 equal $(step)",
+            f"run {hold}",
+            "unfix holdhalt",
+            "unfix holdrec",
+            'print "$(v_rround)" file rounds.txt screen no',
+            f'if "$(step) >= $(v_hold0 + {hold})" then "jump SELF rest_done"',
+            _damping_fix(bed, group, g),
+            "next rround",
+            "jump SELF rest_round",
+            "label rest_done",
             'print "${keg}" file ke.txt screen no',
-            f"write_data {out}.data nocoeff",
-            f"write_dump all custom {out}.dump id type radius mass x y vx vy modify sort id",
+            "write_restart bed.restart",
+            "write_data bed.data nocoeff",
+            "write_dump all custom bed.dump id type radius mass x y vx vy modify sort id",
         ]
     )
+    return lines, rounds * (relax_steps + hold)
+
+
+def _rest_target(bed: BedSpec, g: float) -> float:
+    """rms speed [m/s] at which damped preparation stops."""
+    pr = bed.protocol
+    return pr.damped_target * pr.rest_speed * math.sqrt(g * bed.r_mean)
+
+
+def _bed_record(bed: BedSpec, numerics: Numerics) -> dict:
+    return {"bed": bed, "numerics": _numerics_key(numerics)}
 
 
 def settle_bed(
@@ -260,16 +337,19 @@ def settle_bed(
 ) -> Stage:
     """Insert the grains, settle them under gravity `g` [m/s^2], freeze the bottom layer.
 
-    Settling runs with the extra damping `bed.prep_damping` until the mean kinetic energy
-    per grain is below `bed.ke_ratio m g r`, then the damping is removed and the bed relaxes
-    again to the same threshold.
+    Settling runs with the extra preparation damping until the rms grain speed is below
+    the protocol's damped target (at least `settle_min`, at most `settle_max` t_g), the
+    bottom layer is frozen and the bed relaxes to rest (`_relax_to_rest`: damped rounds,
+    each followed by an undamped `hold` t_g over which the rest criterion is checked and
+    recorded as `at_rest`, `rest_rms_max`, `rest_rounds`).
     """
+    pr = bed.protocol
     v_ref = math.sqrt(2 * g * bed.n_grains * (2.1 * bed.r_max) ** 2 / bed.width)
-    dt = time_step(bed, numerics, v_ref, 0.0)
-    t_g = _grav_time(bed, g)
-    thr = _ke_threshold(bed, g)
-    max_steps = D.steps(200 * t_g, dt)
-    relax_steps = D.steps(40 * t_g, dt)
+    dt = time_step(bed, numerics, v_ref, 0.0, g)
+    t_g = bed.grain_time(g)
+    target = _rest_target(bed, g)
+    max_steps = D.steps(pr.settle_max * t_g, dt)
+    rest_lines, rest_steps = _relax_to_rest(bed, g, dt, "mobile", D.steps(pr.relax_max * t_g, dt))
 
     def build(path: Path) -> tuple[str, int]:
         data, _ = D.grains_data(bed)
@@ -281,44 +361,42 @@ def settle_bed(
                 "atom_style sphere",
                 "boundary p fm p",
                 "newton off",
+                "atom_modify map array",
                 "read_data grains.data",
-                f"set type 1 density/disc {D.fmt(bed.material.density)}",
+                f"set type 1 density/disc {D.fmt(bed.areal_density)}",
                 D.interactions(bed, numerics, 0.0, multi=False),
                 f"fix grav all gravity {D.fmt(g)} vector 0 -1 0",
-                _damping_fix(bed, "all"),
+                _damping_fix(bed, "all", g),
                 "fix nve all nve/sphere disc",
                 "fix twod all enforce2d",
-                f"timestep {dt:.6e}",
+                f"timestep {D.fmt(dt)}",
                 D.kinetic_energy_vars("all"),
                 D.thermo(2000),
-                D.settle_until("damped", thr, D.steps(5 * t_g, dt), max_steps),
+                D.settle_until("damped", target, D.steps(pr.settle_min * t_g, dt), max_steps),
                 # Freeze the bottom rows (the paper's fixed boundary layer).
-                f"variable isbase atom y<{D.fmt(bed.fixed_layer)}",
+                f"variable isbase atom (y<{D.fmt(bed.fixed_layer)})*(type==1)",
                 "group base variable isbase",
                 "group mobile subtract all base",
                 "velocity base set 0 0 0",
                 "unfix nve",
                 "unfix twod",
-                "unfix visc",
-                "unfix viscrot",
+                _undamp(),
                 "unfix grav",
                 f"fix grav mobile gravity {D.fmt(g)} vector 0 -1 0",
                 "fix nve mobile nve/sphere disc",
                 "fix twod all enforce2d",
-                "uncompute ket",
-                "uncompute ker",
-                "variable keg delete",
+                D.drop_kinetic_energy_vars(),
                 D.kinetic_energy_vars("mobile"),
-                D.settle_until("free", thr, D.steps(2 * t_g, dt), relax_steps),
-                _finish_bed_lines(),
+                _damping_fix(bed, "mobile", g),
+                rest_lines,
             ]
         )
-        return deck, max_steps + relax_steps
+        return deck, max_steps + rest_steps
 
     def finish(path: Path) -> dict:
         return {**_bed_results(path, bed, g), "dt": dt}
 
-    record = {"bed": bed, "numerics": _numerics_key(numerics), "g": g}
+    record = {**_bed_record(bed, numerics), "g": g}
     return _stage("settle", record, build, finish, numerics, root, progress)
 
 
@@ -329,27 +407,40 @@ def _numerics_key(numerics: Numerics) -> dict:
     return rec
 
 
-def _from_restart(parent: Stage, bed: BedSpec, numerics: Numerics, gamma_s: float, multi: bool) -> str:
-    """Read the parent's bed; define `base` (frozen bottom) and `mobile` (the rest).
+def _from_restart(parent: Stage, bed: BedSpec, numerics: Numerics, gamma_s: float, multi: bool,
+                  impactor_cohesion: bool = True, keep_history: bool = True) -> str:
+    """Read the parent's bed and set up the contact law.
 
-    Stages hand over positions and velocities through data files: tangential contact
-    history starts afresh in every stage (a restart file would keep it but forbids adding
-    the impactor or a plate).
+    `keep_history`: from the restart, with positions, velocities, groups (`base`,
+    `mobile`) and the contact history (tangential displacements of every contact), so a
+    stage continues its parent as one run would (tested against a run straight through,
+    1e-7 a). Otherwise from the data file: the same state with every contact's tangential
+    history zeroed. The null control hands over this way: measured in LAMMPS 2025.7.22,
+    a restart handover is not scale-free (members differ after one step by ~1e-5
+    sqrt(g a)) while a data-file handover keeps the members bit-identical.
     """
-    return "\n".join(
-        [
-            D.header(numerics),
+    if keep_history:
+        read = [f"read_restart {parent.path / 'bed.restart'}"]
+    else:
+        read = [
             "atom_style sphere",
             "boundary p fm p",
             "newton off",
             "atom_modify map array",
             f"read_data {parent.data}",
-            f"set type 1 density/disc {D.fmt(bed.material.density)}",
+            f"set type 1 density/disc {D.fmt(bed.areal_density)}",
             f"variable isbase atom (y<{D.fmt(bed.fixed_layer)})*(type==1)",
             "group base variable isbase",
-            "group grains type 1",
-            "group mobile subtract grains base",
-            D.interactions(bed, numerics, gamma_s, multi=multi),
+            "group mobile subtract all base",
+        ]
+    return "\n".join(
+        [
+            D.header(numerics),
+            *read,
+            D.interactions(bed, numerics, gamma_s, multi=multi, impactor_cohesion=impactor_cohesion),
+            # A first (empty) run hands the restart's per-atom history to the pair style
+            # and the floor; only then may atoms be created or deleted.
+            "run 0 post no",
             "reset_timestep 0 time 0.0",
         ]
     )
@@ -361,24 +452,26 @@ def change_gravity(
     numerics: Numerics,
     *,
     g: float,
-    ramp_time: float,
     root: Path | None = None,
     progress: Progress | None = None,
 ) -> Stage:
-    """Ramp gravity linearly from the parent's to `g` [m/s^2] over `ramp_time` [s], then relax.
+    """Ramp gravity linearly from the parent's to `g` [m/s^2], then relax to rest.
 
-    The relaxation runs with the extra preparation damping until the kinetic-energy
-    threshold at the new gravity, then without it for 2 sqrt(r/g) (at most 0.25 s).
+    The ramp lasts `protocol.gravity_ramp` t_g of the new gravity, with the preparation
+    damping on; the bed then relaxes damped to the protocol's target (at most
+    `relax_max` t_g) and is held undamped for `hold` t_g (rest recorded).
     """
+    pr = bed.protocol
     g0 = parent.g
     gamma_s = parent.gamma_s
-    v_ref = math.sqrt(g0 * bed.r_mean)
-    dt = time_step(bed, numerics, max(v_ref, 1e-3), gamma_s)
-    t_g = _grav_time(bed, g)
-    ramp = D.steps(ramp_time, dt)
-    relax = D.steps(min(60 * t_g, 5.0), dt)
-    free = D.steps(min(2 * t_g, 0.25), dt)
-    thr = _ke_threshold(bed, g)
+    # The ramp starts at the parent's loading: its step is the one of the larger gravity;
+    # relaxation and hold run at the new gravity's own step.
+    g_hi = max(g0, g)
+    dt_ramp = time_step(bed, numerics, math.sqrt(g_hi * bed.r_mean), gamma_s, g_hi)
+    dt = time_step(bed, numerics, math.sqrt(g * bed.r_mean), gamma_s, g)
+    t_g = bed.grain_time(g)
+    ramp = D.steps(pr.gravity_ramp * t_g, dt_ramp)
+    rest_lines, rest_steps = _relax_to_rest(bed, g, dt, "mobile", D.steps(pr.relax_max * t_g, dt))
 
     def build(path: Path) -> tuple[str, int]:
         deck = "\n".join(
@@ -387,29 +480,25 @@ def change_gravity(
                 _from_restart(parent, bed, numerics, gamma_s, multi=False),
                 f"variable gnow equal {D.fmt(g0)}+({D.fmt(g - g0)})*((step<{ramp})*step/{ramp}+(step>={ramp}))",
                 "fix grav mobile gravity v_gnow vector 0 -1 0",
+                _damping_fix(bed, "mobile", g),
                 "fix nve mobile nve/sphere disc",
                 "fix twod all enforce2d",
-                f"timestep {dt:.6e}",
+                f"timestep {D.fmt(dt_ramp)}",
                 D.kinetic_energy_vars("mobile"),
                 D.thermo(2000),
                 f"run {ramp}",
                 "unfix grav",
                 f"fix grav mobile gravity {D.fmt(g)} vector 0 -1 0",
-                _damping_fix(bed, "mobile"),
-                D.settle_until("damped", thr, 0, relax),
-                "unfix visc",
-                "unfix viscrot",
-                f"run {free}",
-                _finish_bed_lines(),
+                f"timestep {D.fmt(dt)}",
+                rest_lines,
             ]
         )
-        return deck, ramp + relax + free
+        return deck, ramp + rest_steps
 
     def finish(path: Path) -> dict:
-        return {**_bed_results(path, bed, g), "dt": dt}
+        return {**_bed_results(path, bed, g), "dt": dt, "dt_ramp": dt_ramp}
 
-    record = {"parent": parent.key, "g": g, "g_from": g0, "ramp_time": ramp_time, "gamma_s": gamma_s,
-              "numerics": _numerics_key(numerics)}
+    record = {**_bed_record(bed, numerics), "parent": parent.key, "g": g, "g_from": g0, "gamma_s": gamma_s}
     return _stage("gravity", record, build, finish, numerics, root, progress)
 
 
@@ -419,29 +508,28 @@ def add_cohesion(
     numerics: Numerics,
     *,
     gamma_s: float,
-    levels: int = 10,
     root: Path | None = None,
     progress: Progress | None = None,
 ) -> Stage:
-    """Switch cohesion on gradually, in `levels` steps up to `gamma_s` [J/m^2], then relax.
+    """Switch cohesion on gradually, in `protocol.cohesion_levels` steps up to `gamma_s`
+    [J/m^2], then relax to rest.
 
     Cohesion comes in with the extra preparation damping on (the collapse of the contacts
-    releases energy the paper's weak damping barely removes), the bed relaxes to the
-    kinetic-energy threshold, the damping is removed and the bed relaxes undamped for
-    2 sqrt(r/g), at most 0.25 s (notes section 5). The floor stays cohesionless.
+    releases energy the paper's weak damping barely removes); each level lasts two
+    cohesive times; the bed relaxes damped to the protocol's target (at most `relax_max`
+    t_g) and is held undamped for `hold` t_g (rest recorded). The floor stays cohesionless.
     """
     g = parent.g
     if gamma_s == 0:
         return parent
-    dt = time_step(bed, numerics, max(math.sqrt(g * bed.r_mean), 1e-3), gamma_s)
+    pr = bed.protocol
+    dt = time_step(bed, numerics, math.sqrt(g * bed.r_mean), gamma_s, g)
     m = bed.disc_mass(bed.r_mean)
     pull = 4 * math.pi * gamma_s * 0.5 * bed.r_mean
     t_coh = math.sqrt(bed.r_mean * m / max(pull, m * g))
     level_steps = D.steps(2 * t_coh, dt)
-    t_g = _grav_time(bed, g)
-    relax = D.steps(min(max(20 * t_g, 200 * t_coh), 5.0), dt)
-    free = D.steps(min(2 * t_g, 0.25), dt)
-    thr = _ke_threshold(bed, g)
+    rest_lines, rest_steps = _relax_to_rest(bed, g, dt, "mobile", D.steps(pr.relax_max * bed.grain_time(g), dt))
+    levels = pr.cohesion_levels
 
     def build(path: Path) -> tuple[str, int]:
         ramp = []
@@ -453,28 +541,88 @@ def add_cohesion(
                 "# drft DEM stage: cohesion switched on",
                 _from_restart(parent, bed, numerics, 0.0, multi=False),
                 f"fix grav mobile gravity {D.fmt(g)} vector 0 -1 0",
-                _damping_fix(bed, "mobile"),
+                _damping_fix(bed, "mobile", g),
                 "fix nve mobile nve/sphere disc",
                 "fix twod all enforce2d",
-                f"timestep {dt:.6e}",
+                f"timestep {D.fmt(dt)}",
                 D.kinetic_energy_vars("mobile"),
                 D.thermo(2000),
                 *ramp,
-                D.settle_until("damped", thr, 0, relax),
-                "unfix visc",
-                "unfix viscrot",
-                f"run {free}",
-                _finish_bed_lines(),
+                rest_lines,
             ]
         )
-        return deck, levels * level_steps + relax + free
+        return deck, levels * level_steps + rest_steps
 
     def finish(path: Path) -> dict:
         return {**_bed_results(path, bed, g), "dt": dt}
 
-    record = {"parent": parent.key, "g": g, "gamma_s": gamma_s, "levels": levels,
-              "numerics": _numerics_key(numerics)}
+    record = {**_bed_record(bed, numerics), "parent": parent.key, "g": g, "gamma_s": gamma_s}
     return _stage("cohesion", record, build, finish, numerics, root, progress)
+
+
+def similar_bed(
+    parent: Stage,
+    bed: BedSpec,
+    numerics: Numerics,
+    *,
+    g: float,
+    root: Path | None = None,
+    progress: Progress | None = None,
+) -> Stage:
+    """The parent bed mapped to gravity `g` [m/s^2] by exact similarity (no dynamics).
+
+    Positions and contact history are kept; every velocity and angular velocity is
+    multiplied by sqrt(g / g_parent). With `bed.material` scaled by `similar_material`
+    (and gamma_s by g), the bed is then the parent's in scaled variables: the start of the
+    similarity-preserving null control. The rest record is the parent's (in scaled units).
+    The mapping also runs at q = 1, so every member of a control passes the same steps.
+    """
+    g0 = parent.g
+    q = math.sqrt(g / g0)
+    gamma_s = parent.gamma_s * (g / g0)  # Bond number kept
+
+    def build(path: Path) -> tuple[str, int]:
+        deck = "\n".join(
+            [
+                "# drft DEM stage: similarity map of a bed to another gravity",
+                _from_restart(parent, bed, numerics, gamma_s, multi=False),
+                "compute omz all property/atom omegaz",
+                "run 0 post no",
+                f"variable sx atom vx*{D.fmt(q)}",
+                f"variable sy atom vy*{D.fmt(q)}",
+                f"variable so atom c_omz*{D.fmt(q)}",
+                "set group all vx v_sx vy v_sy omega 0 0 v_so",
+                "uncompute omz",
+                D.kinetic_energy_vars("mobile"),
+                "run 0 post no",
+                'print "${keg}" file ke.txt screen no',
+                'print "0 $(v_vrms:%.17g)" file hold.txt screen no',
+                "write_restart bed.restart",
+                "write_data bed.data nocoeff",
+                "write_dump all custom bed.dump id type radius mass x y vx vy modify sort id",
+            ]
+        )
+        return deck, 0
+
+    def finish(path: Path) -> dict:
+        rest = {k: parent.info[k] for k in ("rest_rms_max", "rest_rms_final", "rest_limit", "rest_window",
+                                            "at_rest") if k in parent.info}
+        return {**_bed_results(path, bed, g), **rest, "dt": parent.info.get("dt", math.nan) / q,
+                "velocity_scale": q}
+
+    record = {**_bed_record(bed, numerics), "parent": parent.key, "g": g, "g_from": g0,
+              "gamma_s": gamma_s, "similar": True}
+    return _stage("similar", record, build, finish, numerics, root, progress)
+
+
+def similar_material(material, g_ref: float, g: float):
+    """`material` with E proportional to g and eta_n0 to sqrt(g), relative to `g_ref`: the
+    contact law of the null control (Pi_E and Pi_eta unchanged)."""
+    return dataclasses.replace(
+        material,
+        youngs_modulus=material.youngs_modulus * (g / g_ref),
+        eta_n0=material.eta_n0 * math.sqrt(g / g_ref),
+    )
 
 
 # ------------------------------------------------------------------------- impacts
@@ -498,42 +646,58 @@ def _clear_release_height(
     return float(max(y0, need.max()))
 
 
+def bed_at_rest(parent: Stage) -> None:
+    """Refuse a bed that failed the protocol's rest criterion, naming both numbers.
+
+    Raises:
+        DemError: the bed's rms grain speed over its hold window exceeds the limit.
+    """
+    i = parent.info
+    if "rest_rms_max" not in i:
+        raise DemError(f"bed {parent.key} has no rest record (made by an older pipeline); impact refused")
+    if not i["rest_rms_max"] <= i["rest_limit"]:
+        raise DemError(
+            f"bed {parent.key} is not at rest: rms grain speed {i['rest_rms_max']:.3g} sqrt(g r_mean) over "
+            f"its {i['rest_window']:g} t_g hold window, limit {i['rest_limit']:.3g}; impact refused"
+        )
+
+
 def run_impact(
     parent: Stage,
     bed: BedSpec,
     numerics: Numerics,
     spec: ImpactSpec,
     *,
-    ke_limit: float = 0.02,
+    keep_history: bool = True,
     root: Path | None = None,
     progress: Progress | None = None,
 ) -> Stage:
     """Drop the disc into the parent bed and record its trajectory.
 
-    The disc is released with its lowest point `spec.release_gap` above the local surface,
-    with the velocity it would have after falling freely from `spec.drop_height` with
-    initial velocity (v cos theta, -v sin theta); a Bennu run thus skips the 3.7 s flight.
+    `keep_history=False` starts from the bed's data file, without tangential contact
+    history (the null control's scale-free handover; see `_from_restart`).
+
+    The disc (radius a, length L, mass rho pi a^2 L) is released with its lowest point
+    `spec.release_gap` above the local surface, with the velocity it would have after
+    falling freely from `spec.drop_height` with initial velocity (v cos theta,
+    -v sin theta); a Bennu run thus skips the 3.7 s flight.
 
     Output `trajectory.csv`, SI, one row per output interval: `t` (s, from release), `x`
     (unwrapped disc centre, m), `z` (centre height above the local surface, m), `phi`
     (rotation, counter-clockwise, rad), `u`, `w` (m/s), `omega` (rad/s, counter-clockwise),
     `contacts` (grains touching the disc, averaged over every step of the interval),
-    `fx`, `fz` (contact force on the disc averaged over the interval, N per m).
+    `fx`, `fz` (contact force on the disc averaged over the interval, N).
 
     Raises:
-        DemError: the bed's kinetic energy is above `ke_limit` times the impactor's, or
-            the LAMMPS run failed.
+        DemError: the bed failed the rest criterion (`bed_at_rest`), or the LAMMPS run
+            failed.
     """
     g = parent.g
     gamma_s = parent.gamma_s
     a = spec.radius
+    bed_at_rest(parent)
     disc_ke = 0.5 * bed.disc_mass(a) * spec.speed**2
     bed_ke = parent.info["ke_per_grain"] * parent.info["n_grains"]
-    if not bed_ke < ke_limit * disc_ke:
-        raise DemError(
-            f"bed {parent.key} is not at rest: its kinetic energy {bed_ke:.3g} J/m is "
-            f"{bed_ke / disc_ke:.3g} of the impactor's (limit {ke_limit:g}); impact refused"
-        )
     theta = math.radians(spec.angle_deg)
     u0 = spec.speed * math.cos(theta)
     w_top = -spec.speed * math.sin(theta)
@@ -545,7 +709,7 @@ def run_impact(
     y0 = _clear_release_height(grains, bed.width, x0, surface + a + spec.release_gap, a, spec.release_gap)
     t_unit = math.sqrt(a / g)
     v_ref = max(spec.speed, abs(w0))
-    dt = time_step(bed, numerics, v_ref, gamma_s)
+    dt = time_step(bed, numerics, v_ref, gamma_s, g)
     every = D.steps(spec.output_interval * t_unit, dt)
     total = D.steps(spec.t_max * t_unit, dt)
     n_disc = int(grains["id"].max()) + 1
@@ -556,20 +720,21 @@ def run_impact(
         deck = "\n".join(
             [
                 "# drft DEM stage: impact",
-                _from_restart(parent, bed, numerics, gamma_s, multi=True),
+                _from_restart(parent, bed, numerics, gamma_s, multi=True,
+                              impactor_cohesion=spec.impactor_cohesion, keep_history=keep_history),
                 f"create_atoms 2 single {D.fmt(x0)} {D.fmt(y0)} 0 units box",
                 "group disc type 2",
                 # Division by zero (a LAMMPS error) if create_atoms skipped the point.
                 "variable ndisc equal 1/(count(disc)==1)",
                 'print "impactor count check ${ndisc}"',
                 f"set group disc diameter {D.fmt(2 * a)}",
-                f"set group disc density/disc {D.fmt(bed.material.density)}",
+                f"set group disc density/disc {D.fmt(bed.areal_density)}",
                 f"velocity disc set {D.fmt(u0)} {D.fmt(w0)} 0 units box",
                 "group moving union mobile disc",
                 f"fix grav moving gravity {D.fmt(g)} vector 0 -1 0",
                 "fix nve moving nve/sphere disc",
                 "fix twod all enforce2d",
-                f"timestep {dt:.6e}",
+                f"timestep {D.fmt(dt)}",
                 D.kinetic_energy_vars("mobile"),
                 "compute cn all contact/atom",
                 "compute unw all property/atom xu omegaz",
@@ -616,10 +781,11 @@ def run_impact(
         traj.to_csv(path / "trajectory.csv", index=False, float_format="%.9g")
         return {"dt": dt, "surface_height": surface, "release_x": x0, "release_z": y0 - surface,
                 "u0": u0, "w0": w0, "t_unit": t_unit, "rows": int(len(traj)),
-                "t_end": float(traj["t"].iloc[-1]), "bed_ke_fraction": bed_ke / disc_ke}
+                "t_end": float(traj["t"].iloc[-1]), "bed_ke_fraction": bed_ke / disc_ke,
+                "bed_rest_rms": parent.info["rest_rms_max"]}
 
-    record = {"parent": parent.key, "g": g, "gamma_s": gamma_s, "impact": spec,
-              "numerics": _numerics_key(numerics)}
+    record = {**_bed_record(bed, numerics), "parent": parent.key, "g": g, "gamma_s": gamma_s, "impact": spec,
+              "keep_history": keep_history}
     return _stage("impact", record, build, finish, numerics, root, progress)
 
 
@@ -640,7 +806,7 @@ def run_plate(
     The grains overlapping the plate are removed and replaced by a column of discs of
     radius `spec.particle_radius` moved with `fix move`. Output `plate.csv`: `t` (s),
     `displacement` (m), `depth_top`, `depth_bottom`, `depth_centroid` (m below the local
-    surface), `fx`, `fz` (contact force on the plate averaged over the interval, N per m).
+    surface), `fx`, `fz` (contact force on the plate averaged over the interval, N).
     """
     g = parent.g
     gamma_s = parent.gamma_s
@@ -657,7 +823,7 @@ def run_plate(
     rp = spec.particle_radius
     n_p = int(math.ceil(spec.height / rp)) + 1
     ys = np.linspace(bottom, top, n_p)
-    dt = time_step(bed, numerics, max(spec.speed, math.sqrt(g * bed.r_mean)), gamma_s)
+    dt = time_step(bed, numerics, max(spec.speed, math.sqrt(g * bed.r_mean)), gamma_s, g)
     duration = spec.distance / spec.speed
     total = D.steps(duration, dt)
     every = max(1, total // spec.samples)
@@ -675,13 +841,13 @@ def run_plate(
                 *create,
                 "group plate type 3",
                 f"set group plate diameter {D.fmt(2 * rp)}",
-                f"set group plate density/disc {D.fmt(bed.material.density)}",
+                f"set group plate density/disc {D.fmt(bed.areal_density)}",
                 "group mobile subtract mobile plate",
                 f"fix grav mobile gravity {D.fmt(g)} vector 0 -1 0",
                 "fix nve mobile nve/sphere disc",
+                f"timestep {D.fmt(dt)}",  # before `fix move`, which forbids changing it
                 f"fix mv plate move linear {D.fmt(spec.speed)} 0 0",
                 "fix twod all enforce2d",
-                f"timestep {dt:.6e}",
                 D.kinetic_energy_vars("mobile"),
                 "compute pf plate reduce sum fx fy",
                 f"fix avg all ave/time 1 {every} {every} c_pf[1] c_pf[2] file plate.txt",
@@ -708,8 +874,7 @@ def run_plate(
         table.to_csv(path / "plate.csv", index=False, float_format="%.9g")
         return {"dt": dt, "surface_height": surface, "rows": int(len(table))}
 
-    record = {"parent": parent.key, "g": g, "gamma_s": gamma_s, "plate": spec,
-              "numerics": _numerics_key(numerics)}
+    record = {**_bed_record(bed, numerics), "parent": parent.key, "g": g, "gamma_s": gamma_s, "plate": spec}
     return _stage("plate", record, build, finish, numerics, root, progress)
 
 
@@ -726,7 +891,7 @@ def run_tensile(
 
     Gravity acts only on the grains between the layers, so the recorded force on the pulled
     layer is already net of its weight. Output `tensile.csv`: `t` (s), `displacement` (m),
-    `force` (downward pull of the bed on the layer, averaged over the interval, N per m),
+    `force` (downward pull of the bed on the layer, averaged over the interval, N),
     `stress` (force over bed width times the nominal grain diameter 2 r_mean, Pa; the
     paper's normalisation).
     """
@@ -736,7 +901,7 @@ def run_tensile(
     depth = surface - bed.fixed_layer
     layer = min(spec.layer, 0.5 * depth)
     cut = surface - layer
-    dt = time_step(bed, numerics, max(spec.speed, math.sqrt(g * bed.r_mean)), gamma_s)
+    dt = time_step(bed, numerics, max(spec.speed, math.sqrt(g * bed.r_mean)), gamma_s, g)
     total = D.steps(spec.distance / spec.speed, dt)
     every = max(1, total // spec.samples)
 
@@ -751,9 +916,9 @@ def run_tensile(
                 "group middle subtract mobile top",
                 f"fix grav middle gravity {D.fmt(g)} vector 0 -1 0",
                 "fix nve middle nve/sphere disc",
+                f"timestep {D.fmt(dt)}",  # before `fix move`, which forbids changing it
                 f"fix mv top move linear 0 {D.fmt(spec.speed)} 0",
                 "fix twod all enforce2d",
-                f"timestep {dt:.6e}",
                 D.kinetic_energy_vars("middle"),
                 "compute tf top reduce sum fy",
                 f"fix avg all ave/time 1 {every} {every} c_tf file tensile.txt",
@@ -775,8 +940,7 @@ def run_tensile(
         return {"dt": dt, "layer": layer, "rows": int(len(table)),
                 "peak_force": float(table["force"].max()), "peak_stress": float(table["stress"].max())}
 
-    record = {"parent": parent.key, "g": g, "gamma_s": gamma_s, "tensile": spec,
-              "numerics": _numerics_key(numerics)}
+    record = {**_bed_record(bed, numerics), "parent": parent.key, "g": g, "gamma_s": gamma_s, "tensile": spec}
     return _stage("tensile", record, build, finish, numerics, root, progress)
 
 

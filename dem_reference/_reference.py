@@ -11,29 +11,41 @@ folder, then rename), with a provenance record.
 from __future__ import annotations
 
 import json
+import math
 import os
 import platform
 import shutil
 import sys
+import tempfile
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from drft._presets import (
     GRAIN_DENSITY,
     GRAVITY,
     IMPACTOR_RADIUS,
-    bond,
+    GrainMaterial,
     froude,
     gravity_name,
     speed_from_froude,
 )
 
 from ._engine import DemError, lammps_version
-from ._params import BedSpec, ImpactSpec, Numerics, PlateSpec, TensileSpec, as_record
+from ._params import (
+    BedSpec,
+    ImpactSpec,
+    Numerics,
+    PlateSpec,
+    Protocol,
+    TensileSpec,
+    as_record,
+    similarity_groups,
+)
 from ._pipeline import (
     Stage,
     StageMissing,
@@ -45,6 +57,8 @@ from ._pipeline import (
     run_plate,
     run_tensile,
     settle_bed,
+    similar_bed,
+    similar_material,
 )
 
 __all__ = ["ReferencePlan", "REFERENCE_PLAN", "run_reference", "export_reference", "DATA_DIR"]
@@ -56,20 +70,27 @@ DATA_DIR = Path(__file__).resolve().parent / "data"
 class ReferencePlan:
     """What the bundled reference contains.
 
+    Every gravity runs the same dimensionless protocol (`BedSpec.protocol`): the Moon and
+    Bennu beds are the Earth bed with gravity ramped down over the same number of grain
+    times, relaxed to the same rest criterion; impacts last the same `t_max` sqrt(a/g).
+
     Attributes:
-        bed: the bed (about 1200 grains, 160 mm wide, ~40 mm deep).
+        bed: the bed (about 1200 grains, 160 mm wide, ~40 mm deep), L = `bed.length`.
         numerics: time-step rules and MPI ranks.
         bennu_gamma_s: gamma_s on Bennu of the cohesive disagreement cases [J/m^2]; the same
             Bond numbers set gamma_s on Earth and the Moon (gamma_s proportional to g).
         froude, angle_deg: the disagreement case (paper Fig. DEM_traj).
         locations: impactor release x, fractions of the bed width; the first is run for
             every case before the others.
-        moon_ramp, bennu_ramp: gravity ramp durations Earth->Moon, Moon->Bennu [s] (paper 1 s
-            and 10 s; shorter here, the beds then relax to a kinetic-energy threshold).
-        plate_earth, plate_bennu: (gamma_s [J/m^2], speeds [m/s], distance [m]) per series.
+        lengths: extra out-of-plane lengths L [m] at which the disagreement case is also
+            run at Earth and Moon (and Bennu last); None: the mean grain diameter.
+        control_gravities: the null control's members: the Earth bed mapped by exact
+            similarity to these gravities, with E proportional to g, eta_n0 to sqrt(g).
+        impactor_cohesion_control: gravities at which the first cohesive case also runs
+            with a cohesionless disc-grain contact.
+        plates: (gravity, gamma_s [J/m^2], speeds [m/s], distance [m]) per series.
         tensile: (gravity name, gamma_s [J/m^2]) of the tensile tests.
-        t_max: longest impact run per gravity, in sqrt(a/g) (Bennu is capped lower: its
-            time unit is 11 s, 2.2e6 steps of 5 us, about 10 to 30 minutes of 2 cores each).
+        t_max: impact run length, in sqrt(a/g), at every gravity.
     """
 
     bed: BedSpec = field(default_factory=BedSpec)
@@ -78,15 +99,16 @@ class ReferencePlan:
     froude: float = 5.50
     angle_deg: float = 20.0
     locations: tuple[float, ...] = (0.3, 0.55, 0.8)
-    moon_ramp: float = 0.25
-    bennu_ramp: float = 2.0
+    lengths: tuple[float | None, ...] = (None,)
+    control_gravities: tuple[str, ...] = ("earth", "moon", "bennu")
+    impactor_cohesion_control: tuple[str, ...] = ("earth",)
     plates: tuple[tuple[str, float, tuple[float, ...], float], ...] = (
         ("earth", 0.0, (0.02, 0.2, 0.5, 1.0), 0.01),
         ("earth", 1.0, (0.02, 0.2, 0.5, 1.0), 0.01),
         ("bennu", 0.0, (0.51e-3, 2.53e-3, 25.3e-3), 0.003),
         ("bennu", 0.2, (0.51e-3, 2.53e-3, 25.3e-3), 0.003),
     )
-    t_max: tuple[tuple[str, float], ...] = (("earth", 5.0), ("moon", 5.0), ("bennu", 3.0))
+    t_max: float = 5.0
     tensile: tuple[tuple[str, float], ...] = (
         ("earth", 0.0),  # cohesionless control: the noise floor of the protocol
         ("earth", 0.1),
@@ -101,6 +123,10 @@ class ReferencePlan:
         """gamma_s at `gravity` with the Bond number of `bennu_gamma` on Bennu [J/m^2]."""
         return bennu_gamma * GRAVITY[gravity] / GRAVITY["bennu"]
 
+    def length_value(self, length: float | None) -> float:
+        """An entry of `lengths` in metres (None: the mean grain diameter)."""
+        return 2 * self.bed.r_mean if length is None else float(length)
+
 
 REFERENCE_PLAN = ReferencePlan()
 
@@ -108,79 +134,127 @@ Progress = Callable[[str, int, int], None]
 
 
 class _Runner:
+    """Finds or computes the beds of a plan, once each (keyed by gravity, gamma_s, L)."""
+
     def __init__(self, plan: ReferencePlan, root: Path | None, progress: Progress | None):
         self.plan, self.root, self.progress = plan, root, progress
-        self._beds: dict[tuple[str, float], Stage] = {}
+        self._beds: dict[tuple, Stage] = {}
 
-    def base(self, gravity: str) -> Stage:
-        key = (gravity, 0.0)
+    def spec(self, length: float | None = None) -> BedSpec:
+        return self.plan.bed if length is None else replace(self.plan.bed, length=length)
+
+    def base(self, gravity: str, length: float | None = None) -> Stage:
+        key = (gravity, 0.0, length)
         if key not in self._beds:
             p, kw = self.plan, {"root": self.root, "progress": self.progress}
+            bed = self.spec(length)
             if gravity == "earth":
-                st = settle_bed(p.bed, p.numerics, g=GRAVITY["earth"], **kw)
-            elif gravity == "moon":
-                st = change_gravity(self.base("earth"), p.bed, p.numerics, g=GRAVITY["moon"], ramp_time=p.moon_ramp, **kw)
+                st = settle_bed(bed, p.numerics, g=GRAVITY["earth"], **kw)
             else:
-                st = change_gravity(self.base("moon"), p.bed, p.numerics, g=GRAVITY["bennu"], ramp_time=p.bennu_ramp, **kw)
+                st = change_gravity(self.base("earth", length), bed, p.numerics, g=GRAVITY[gravity], **kw)
             self._beds[key] = st
         return self._beds[key]
 
-    def bed(self, gravity: str, gamma_s: float) -> Stage:
-        key = (gravity, gamma_s)
+    def bed(self, gravity: str, gamma_s: float, length: float | None = None) -> Stage:
+        key = (gravity, gamma_s, length)
         if key not in self._beds:
             self._beds[key] = add_cohesion(
-                self.base(gravity), self.plan.bed, self.plan.numerics, gamma_s=gamma_s,
+                self.base(gravity, length), self.spec(length), self.plan.numerics, gamma_s=gamma_s,
                 root=self.root, progress=self.progress,
             )
         return self._beds[key]
 
+    def similar(self, gravity: str, bennu_gamma: float) -> tuple[Stage, BedSpec]:
+        """The null control's bed at `gravity`: the Earth bed mapped by similarity."""
+        g_e, g = GRAVITY["earth"], GRAVITY[gravity]
+        earth = self.bed("earth", self.plan.gamma_s("earth", bennu_gamma))
+        spec = replace(self.plan.bed, material=similar_material(self.plan.bed.material, g_e, g))
+        key = ("similar", gravity, bennu_gamma)
+        if key not in self._beds:
+            self._beds[key] = similar_bed(earth, spec, self.plan.numerics, g=g, root=self.root,
+                                          progress=self.progress)
+        return self._beds[key], spec
+
+
+#: Kinds of impact in the reference: the paper's contact law, the similarity-preserving
+#: null control, the cohesionless-impactor control, and the paper's law at another L.
+ARMS = ("paper", "null-control", "impactor-cohesionless", "length")
+
 
 def _tasks(plan: ReferencePlan, r: _Runner) -> Iterator[tuple[str, Callable[[], Stage]]]:
     cases = (0.0, *plan.bennu_gamma_s)
+    kw = {"root": r.root, "progress": r.progress}
 
-    def impact(gravity: str, bennu_gamma: float, loc: float) -> Callable[[], Stage]:
+    def spec_at(gravity: str, loc: float, **extra) -> ImpactSpec:
+        return ImpactSpec(speed=speed_from_froude(plan.froude, GRAVITY[gravity]), angle_deg=plan.angle_deg,
+                          location=loc, t_max=plan.t_max, **extra)
+
+    def impact(gravity: str, bennu_gamma: float, loc: float, length: float | None = None,
+               **extra) -> Callable[[], Stage]:
         def go() -> Stage:
-            g = GRAVITY[gravity]
-            gs = plan.gamma_s(gravity, bennu_gamma)
-            spec = ImpactSpec(speed=speed_from_froude(plan.froude, g), angle_deg=plan.angle_deg, location=loc,
-                              t_max=dict(plan.t_max)[gravity])
-            return run_impact(r.bed(gravity, gs), plan.bed, plan.numerics, spec, root=r.root, progress=r.progress)
+            bed = r.bed(gravity, plan.gamma_s(gravity, bennu_gamma), length)
+            return run_impact(bed, r.spec(length), plan.numerics, spec_at(gravity, loc, **extra), **kw)
         return go
 
-    for gravity in ("earth", "moon", "bennu"):
-        yield f"bed {gravity}", lambda gravity=gravity: r.base(gravity)
-    loc0 = plan.locations[0]
-    for gravity in ("earth", "moon"):
-        for gb in cases:
-            yield f"impact {gravity} bennu-gamma {gb} loc {loc0}", impact(gravity, gb, loc0)
+    def control(gravity: str, bennu_gamma: float, loc: float) -> Callable[[], Stage]:
+        def go() -> Stage:
+            bed, spec = r.similar(gravity, bennu_gamma)
+            return run_impact(bed, spec, plan.numerics, spec_at(gravity, loc), keep_history=False, **kw)
+        return go
 
     def tensile(gravity: str, gs: float) -> Callable[[], Stage]:
         def go() -> Stage:
-            return run_tensile(r.bed(gravity, gs), plan.bed, plan.numerics, TensileSpec(), root=r.root,
-                               progress=r.progress)
+            return run_tensile(r.bed(gravity, gs), plan.bed, plan.numerics, TensileSpec(), **kw)
         return go
 
     def plate(gravity: str, gs: float, v: float, dist: float) -> Callable[[], Stage]:
         def go() -> Stage:
-            spec = PlateSpec(speed=v, distance=dist)
-            return run_plate(r.bed(gravity, gs), plan.bed, plan.numerics, spec, root=r.root, progress=r.progress)
+            return run_plate(r.bed(gravity, gs), plan.bed, plan.numerics, PlateSpec(speed=v, distance=dist), **kw)
         return go
 
-    # Bennu impacts cost tens of minutes each: the key case first, then the cheap tensile tests
-    # and Earth plates, then the other Bennu impacts, then the (slow) Bennu plates.
+    # Cheap and decisive first: the null control (every member costs like an Earth run) and
+    # the Earth and Moon disagreement case; then the costlier Bond-matched Earth beds, the
+    # other L, and last what costs tens of minutes a run (Bennu at the paper's stiffness).
+    loc0 = plan.locations[0]
     first, *rest_gammas = plan.bennu_gamma_s
-    yield f"impact bennu gamma {first} loc {loc0}", impact("bennu", first, loc0)
+    lengths = [plan.length_value(x) for x in plan.lengths]
+    yield "bed earth", lambda: r.base("earth")
+    for gravity in plan.control_gravities:
+        yield f"control {gravity} bennu-gamma 0.0 loc {loc0}", control(gravity, 0.0, loc0)
+    for gravity in ("earth", "moon"):
+        yield f"impact {gravity} bennu-gamma 0.0 loc {loc0}", impact(gravity, 0.0, loc0)
+    for gravity in plan.control_gravities:
+        yield f"control {gravity} bennu-gamma {first} loc {loc0}", control(gravity, first, loc0)
+    for gravity in ("earth", "moon"):
+        yield f"impact {gravity} bennu-gamma {first} loc {loc0}", impact(gravity, first, loc0)
+    for gravity in plan.impactor_cohesion_control:
+        yield (f"impact {gravity} bennu-gamma {first} loc {loc0} impactor-cohesionless",
+               impact(gravity, first, loc0, impactor_cohesion=False))
+    for length in lengths:
+        for gravity in ("earth", "moon"):
+            for gb in (0.0, first):
+                yield f"impact {gravity} bennu-gamma {gb} loc {loc0} L {length:g}", impact(gravity, gb, loc0, length)
     for gravity, gs in plan.tensile:
-        yield f"tensile {gravity} gamma {gs}", tensile(gravity, gs)
+        if gravity != "bennu":
+            yield f"tensile {gravity} gamma {gs}", tensile(gravity, gs)
     plates = [(gravity, gs, v, dist) for gravity, gs, speeds, dist in plan.plates for v in speeds]
     for gravity, gs, v, dist in plates:
         if gravity != "bennu":
             yield f"plate {gravity} gamma {gs} v {v}", plate(gravity, gs, v, dist)
-    for gb in (0.0, *rest_gammas):
-        yield f"impact bennu gamma {gb} loc {loc0}", impact("bennu", gb, loc0)
+    for gb in (0.0, first):
+        yield f"impact bennu bennu-gamma {gb} loc {loc0}", impact("bennu", gb, loc0)
+    for gb in rest_gammas:
+        for gravity in ("earth", "moon", "bennu"):
+            yield f"impact {gravity} bennu-gamma {gb} loc {loc0}", impact(gravity, gb, loc0)
+    for gravity, gs in plan.tensile:
+        if gravity == "bennu":
+            yield f"tensile {gravity} gamma {gs}", tensile(gravity, gs)
     for gravity, gs, v, dist in plates:
         if gravity == "bennu":
             yield f"plate {gravity} gamma {gs} v {v}", plate(gravity, gs, v, dist)
+    for length in lengths:
+        for gb in (0.0, first):
+            yield f"impact bennu bennu-gamma {gb} loc {loc0} L {length:g}", impact("bennu", gb, loc0, length)
     for loc in plan.locations[1:]:
         for gravity in ("earth", "moon", "bennu"):
             for gb in cases:
@@ -237,10 +311,13 @@ def export_reference(
     stages: list[Stage] = []
     missing: list[str] = []
     r = _Runner(plan, root, None)
+    arms: dict[str, str] = {}
     with lookup_only():
         for label, task in _tasks(plan, r):
             try:
-                stages.append(task())
+                st = task()
+                stages.append(st)
+                arms[st.key] = arm_of(label)
             except StageMissing:
                 missing.append(label)
             except DemError as exc:  # refused before any run (a plate too deep, a bed not at rest)
@@ -248,23 +325,10 @@ def export_reference(
 
     out = Path(out)
     if not replace:
-        kept = {f"{s.kind}-{s.key}" for s in stages}
-        bundled: set[str] = set()
-        for name in ("impact_runs", "plate_runs", "tensile_runs"):
-            try:
-                bundled |= set(pd.read_csv(out / f"{name}.csv")["run_id"])
-            except (FileNotFoundError, pd.errors.EmptyDataError, KeyError):
-                pass
-        lost = sorted(bundled - kept)
-        if lost:
-            raise DemError(
-                f"export to {out} would drop {len(lost)} bundled runs that the cache {root} does not hold "
-                f"(e.g. {lost[0]}); compute them first (`drft dem reference`) or export with replace=True "
-                "(`--replace`)"
-            )
-    tmp = out.parent / f".{out.name}.tmp{os.getpid()}"
-    shutil.rmtree(tmp, ignore_errors=True)
-    (tmp / "decks").mkdir(parents=True)
+        guard_bundled(out, ["impact_runs", "plate_runs", "tensile_runs"], {f"{s.kind}-{s.key}" for s in stages}, root)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    (tmp / "decks").mkdir()
     if (out / "maps").is_dir():  # the DEM maps are exported on their own (`export_map`): keep them
         shutil.copytree(out / "maps", tmp / "maps")
     beds = {}
@@ -274,11 +338,13 @@ def export_reference(
     for st in beds.values():
         i = st.info
         bed_rows.append({
-            "bed_id": st.key, "stage": st.kind, "gravity": gravity_name(st.g), "g": st.g,
-            "gamma_s": st.gamma_s, "bond": bond(st.gamma_s, st.g), "n_grains": i["n_grains"],
+            "bed_id": st.key, "stage": st.kind, "parent": i.get("parent", ""), "gravity": gravity_name(st.g),
+            "g": st.g, "gamma_s": st.gamma_s, "n_grains": i["n_grains"],
             "packing_fraction": i["packing_fraction"], "surface_height": i["surface_height"],
-            "surface_roughness": i["surface_roughness"], "ke_per_grain": i["ke_per_grain"],
-            "ke_ratio": i["ke_ratio_final"], "dt": i["dt"], "wall_s": i["wall_s"],
+            "surface_roughness": i["surface_roughness"], "bed_depth": i["bed_depth"],
+            "ke_per_grain": i["ke_per_grain"], "ke_ratio": i["ke_ratio_final"],
+            "rest_rms_max": i["rest_rms_max"], "rest_limit": i["rest_limit"], "at_rest": i["at_rest"],
+            **stage_groups(st), "dt": i["dt"], "steps": i["steps"], "wall_s": i["wall_s"],
         })
         shutil.copy(st.path / "in.lammps", tmp / "decks" / f"{st.kind}-{st.key}.lammps")
     impacts, traj, plates, plate_rows, tens, tens_rows = [], [], [], [], [], []
@@ -288,7 +354,7 @@ def export_reference(
             t = pd.read_csv(st.path / "trajectory.csv")
             t.insert(0, "run_id", f"impact-{st.key}")
             traj.append(t)
-            impacts.append(impact_record(st))
+            impacts.append({**impact_record(st), "arm": arms[st.key]})
         elif st.kind == "plate":
             run_id = f"plate-{st.key}"
             t = pd.read_csv(st.path / "plate.csv")
@@ -325,6 +391,7 @@ def export_reference(
     write("plate_records.csv", plates)
     write("tensile_runs.csv", pd.DataFrame(tens_rows))
     write("tensile_records.csv", tens)
+    write("control_divergence.csv", control_divergence(stages, arms))
     provenance = {
         **machine_record(command),
         "plan": as_record(plan),
@@ -333,11 +400,61 @@ def export_reference(
                    for s in [*beds.values(), *stages]},
         "missing": missing,
         "constants": {"impactor_radius": IMPACTOR_RADIUS, "density": GRAIN_DENSITY, "gravity": GRAVITY},
-        "units": "SI: m, s, kg, N; 2D LAMMPS forces and masses are per metre out of plane",
+        "units": BED_UNITS,
+        "out_of_plane_length": OUT_OF_PLANE_NOTE,
+        "classifier": classifier_version(),
+        "columns": COLUMN_UNITS,
     }
     (tmp / "provenance.json").write_text(json.dumps(provenance, indent=2, default=str))
     swap_folder(tmp, out)
     return provenance
+
+
+BED_UNITS = ("SI: m, s, kg, N, J; discs of out-of-plane length L (column `length`), masses rho pi r^2 L, "
+             "point-contact forces in N")
+OUT_OF_PLANE_NOTE = (
+    "LAMMPS 2D discs carry point-contact forces: every disc is a rod of length L. `density/disc 2600` alone "
+    "(what the paper's decks imply) is L = 1 m; the paper's tensile normalisation implies L = 2 r_mean and its "
+    "plate area 10 mm. Pi_E = E*/(rho g L) and the grain Bond number depend on L."
+)
+#: Units of the columns of impact_runs.csv, beds.csv and the maps' map_runs.csv.
+COLUMN_UNITS = {
+    "g": "m/s^2", "gamma_s": "J/m^2", "bond_dem": "- (rho g a^2 / gamma_s; empty when gamma_s = 0)",
+    "pi_e": "- (E* / (rho g L))", "pi_eta": "- (eta_n0 sqrt(a/g))", "adhesion_elastic": "- (gamma_s / (E* r_mean/2))",
+    "length": "m (out-of-plane L)", "length_over_a": "-", "r_mean_over_a": "-", "dt_over_t": "- (dt / sqrt(a/g))",
+    "speed": "m/s", "froude": "-", "angle_deg": "deg", "radius": "m", "surface_height": "m", "release_x": "m",
+    "release_z": "m", "u0": "m/s", "w0": "m/s", "dt": "s", "t_end": "s", "t_unit": "s (sqrt(a/g))",
+    "bed_ke_fraction": "- (bed KE / impactor KE)", "bed_rest_rms": "sqrt(g r_mean)", "rest_rms_max": "sqrt(g r_mean)",
+    "rest_limit": "sqrt(g r_mean)", "wall_s": "s", "location": "- (fraction of bed width)",
+    "packing_fraction": "-", "bed_depth": "m", "ke_per_grain": "J", "ke_ratio": "- (m g r_mean)",
+    "youngs_modulus": "Pa", "eta_n0": "1/s",
+}
+
+
+def classifier_version() -> str:
+    """The version string of the outcome classifier that labels exported runs."""
+    import drft
+
+    return str(getattr(drft, "CLASSIFIER_VERSION", "drft.classify"))
+
+
+def arm_of(label: str) -> str:
+    """The kind of run (one of `ARMS`) from a plan task's label."""
+    if label.startswith("control"):
+        return "null-control"
+    if label.endswith("impactor-cohesionless"):
+        return "impactor-cohesionless"
+    if " L " in label:
+        return "length"
+    return "paper"
+
+
+def stage_groups(st: Stage, radius: float = IMPACTOR_RADIUS) -> dict:
+    """The similarity groups (`similarity_groups`) of a stage, from its own record."""
+    b = dict(st.info["bed"])
+    bed = BedSpec(**{**b, "material": GrainMaterial(**b["material"]), "protocol": Protocol(**b["protocol"])})
+    groups = similarity_groups(bed, st.g, st.gamma_s, radius, st.info.get("dt"))
+    return {**groups, "youngs_modulus": bed.material.youngs_modulus, "eta_n0": bed.material.eta_n0}
 
 
 def impact_record(st: Stage) -> dict:
@@ -345,13 +462,77 @@ def impact_record(st: Stage) -> dict:
     i, spec = st.info, st.info["impact"]
     return {
         "run_id": f"impact-{st.key}", "bed_id": i["parent"], "gravity": gravity_name(st.g), "g": st.g,
-        "gamma_s": st.gamma_s, "bond": bond(st.gamma_s, st.g), "location": spec["location"],
+        "gamma_s": st.gamma_s, "location": spec["location"],
         "speed": spec["speed"], "froude": froude(spec["speed"], st.g), "angle_deg": spec["angle_deg"],
-        "radius": spec["radius"], "surface_height": i["surface_height"], "release_x": i["release_x"],
+        "radius": spec["radius"], "impactor_cohesion": spec["impactor_cohesion"],
+        **stage_groups(st, spec["radius"]),
+        "surface_height": i["surface_height"], "release_x": i["release_x"],
         "release_z": i["release_z"], "u0": i["u0"], "w0": i["w0"], "dt": i["dt"], "rows": i["rows"],
         "t_end": i["t_end"], "t_unit": i["t_unit"], "bed_ke_fraction": i["bed_ke_fraction"],
-        "wall_s": i["wall_s"],
+        "bed_rest_rms": i["bed_rest_rms"], "wall_s": i["wall_s"],
     }
+
+
+def guard_bundled(out: Path, tables: list[str], kept: set[str], root: Path) -> None:
+    """Refuse an export that would drop bundled runs the cache does not hold.
+
+    Raises:
+        DemError: naming how many runs would be lost and one of them.
+    """
+    bundled: set[str] = set()
+    for name in tables:
+        try:
+            bundled |= set(pd.read_csv(out / f"{name}.csv")["run_id"])
+        except (FileNotFoundError, pd.errors.EmptyDataError, KeyError):
+            pass
+    lost = sorted(bundled - kept)
+    if lost:
+        raise DemError(
+            f"export to {out} would drop {len(lost)} bundled runs that the cache {root} does not hold "
+            f"(e.g. {lost[0]}); compute them first or export with replace=True (`--replace`)"
+        )
+
+
+def control_divergence(stages: list[Stage], arms: dict[str, str], every: float = 0.05) -> pd.DataFrame:
+    """Growth of the null control's difference: for each member and Bond number, the largest
+    |scaled position difference| from the Earth member up to each time.
+
+    Columns: `gravity`, `bond_dem` (empty when cohesionless), `t_scaled` [sqrt(a/g)],
+    `max_difference` [a] (x and z of the disc centre, running maximum).
+    """
+    members = [s for s in stages if arms.get(s.key) == "null-control"]
+    rows = []
+
+    def scaled(st: Stage) -> pd.DataFrame:
+        t = pd.read_csv(st.path / "trajectory.csv")
+        a = st.info["impact"]["radius"]
+        return pd.DataFrame({"t": t["t"] / st.info["t_unit"], "x": t["x"] / a, "z": t["z"] / a})
+
+    by_bond: dict[float, dict[str, Stage]] = {}
+    for st in members:
+        by_bond.setdefault(round(similarity_groups_bond(st), 12), {})[gravity_name(st.g)] = st
+    for bond_value, group in by_bond.items():
+        if "earth" not in group:
+            continue
+        ref = scaled(group["earth"])
+        for name, st in group.items():
+            if name == "earth":
+                continue
+            other = scaled(st)
+            n = min(len(ref), len(other))
+            diff = np.maximum.accumulate(np.maximum(np.abs(other["x"][:n].to_numpy() - ref["x"][:n].to_numpy()),
+                                                    np.abs(other["z"][:n].to_numpy() - ref["z"][:n].to_numpy())))
+            step = max(1, int(round(every / max(float(ref["t"].iloc[1] - ref["t"].iloc[0]), 1e-12))))
+            for k in range(0, n, step):
+                rows.append({"gravity": name, "bond_dem": bond_value if math.isfinite(bond_value) else None,
+                             "t_scaled": float(ref["t"].iloc[k]), "max_difference": float(diff[k])})
+    return pd.DataFrame(rows, columns=["gravity", "bond_dem", "t_scaled", "max_difference"])
+
+
+def similarity_groups_bond(st: Stage) -> float:
+    """The DEM Bond number rho g a^2 / gamma_s of a stage (inf when cohesionless)."""
+    b = stage_groups(st)["bond_dem"]
+    return math.inf if b is None else float(b)
 
 
 def machine_record(command: str) -> dict:

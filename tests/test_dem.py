@@ -46,7 +46,8 @@ def test_bed_settles_with_packing_and_surface(tiny):
     i = earth.info
     assert i["n_grains"] == 120
     assert 0.6 < i["packing_fraction"] < 0.9
-    assert i["ke_ratio_final"] < 10 * bed.ke_ratio
+    # At rest on the scaled criterion: mean KE per grain <= (rest_speed^2 / 2) m g r_mean.
+    assert i["ke_ratio_final"] <= 0.5 * bed.protocol.rest_speed**2 * 1.5
     assert (earth.path / "in.lammps").read_text().startswith("# drft DEM stage: settle")
     # A completed stage is found again, not recomputed.
     again = dem.settle_bed(bed, num, g=9.81, root=root)
@@ -55,7 +56,8 @@ def test_bed_settles_with_packing_and_surface(tiny):
 
 def test_gravity_cohesion_impact_plate_tensile(tiny):
     root, bed, num, earth = tiny
-    moon = dem.change_gravity(earth, bed, num, g=1.625, ramp_time=0.02, root=root)
+    moon = dem.change_gravity(earth, bed, num, g=1.625, root=root)
+    assert moon.info["at_rest"] == (moon.info["rest_rms_max"] <= bed.protocol.rest_speed)
     assert moon.g == 1.625 and moon.info["g_from"] == 9.81
     coh = dem.add_cohesion(earth, bed, num, gamma_s=1.0, root=root)
     assert coh.gamma_s == 1.0
@@ -91,11 +93,133 @@ def test_lammps_error_becomes_dem_error_and_no_stage_looks_complete(tiny, tmp_pa
     assert all((p / "stage.json").exists() for p in root.iterdir() if not p.name.startswith("."))
 
 
-def test_busy_bed_refuses_impact(tiny):
+def test_busy_bed_refuses_impact_naming_both_numbers(tiny):
     root, bed, num, earth = tiny
-    busy = dem.Stage(earth.kind, earth.key, earth.path, {**earth.info, "ke_per_grain": 1.0})
-    with pytest.raises(dem.DemError, match="not at rest"):
+    busy = dem.Stage(earth.kind, earth.key, earth.path, {**earth.info, "rest_rms_max": 0.0123})
+    with pytest.raises(dem.DemError, match=r"not at rest: rms grain speed 0.0123 sqrt\(g r_mean\).*limit 0.0025"):
         dem.run_impact(busy, bed, num, dem.ImpactSpec(speed=1.0, angle_deg=30.0), root=root)
+
+
+def test_bed_rest_record_is_the_scaled_criterion(tiny):
+    root, bed, num, earth = tiny
+    i = earth.info
+    assert i["at_rest"] and 0 < i["rest_rms_max"] <= i["rest_limit"] == bed.protocol.rest_speed
+    assert i["rest_window"] == bed.protocol.hold
+    deck = (earth.path / "in.lammps").read_text()
+    assert "erotate/sphere" not in deck and "density/disc 2600.0" in deck  # L = 1 m, disc inertia
+
+
+def test_kinetic_energy_counts_disc_rotation():
+    from dem_reference import _decks as D
+    from dem_reference._engine import load_lammps
+
+    lmp = load_lammps()(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
+    try:
+        for cmd in ["units si", "dimension 2", "atom_style sphere", "boundary p p p",
+                    "region box block -1 1 -1 1 -1e-3 1e-3", "create_box 1 box", "create_atoms 1 single 0 0 0",
+                    "set atom 1 diameter 0.002", "set type 1 density/disc 2600.0", "velocity all set 0.3 -0.4 0",
+                    "set atom 1 omega 0 0 50.0", "fix nve all nve/sphere disc", "fix twod all enforce2d",
+                    D.kinetic_energy_vars("all"), "run 0 post no"]:
+            lmp.commands_string(cmd)
+        m = 2600.0 * math.pi * 1e-6
+        ke = 0.5 * m * 0.25 + 0.5 * (0.5 * m * 1e-6) * 50.0**2  # I = m r^2 / 2 for a disc
+        assert lmp.extract_variable("keg") == pytest.approx(ke, rel=1e-12)
+        assert lmp.extract_variable("vrms") == pytest.approx(math.sqrt(2 * ke / m), rel=1e-12)
+    finally:
+        lmp.close()
+
+
+def test_time_step_scales_exactly_with_the_time_unit():
+    bed = dem.BedSpec()
+    num = dem.Numerics()
+    q = 4.0**-8
+    from dem_reference._pipeline import similar_material
+
+    bed_q = dem.BedSpec(material=similar_material(bed.material, 9.81, 9.81 * q))
+    for v, gamma in [(1.5, 0.0), (0.3, 15640.0), (0.01, 0.0)]:
+        dt = dem.time_step(bed, num, v, gamma, 9.81)
+        assert dem.time_step(bed_q, num, v * math.sqrt(q), gamma * q, 9.81 * q) == dt / math.sqrt(q)
+
+
+def test_similarity_groups_of_the_paper_setup():
+    bed = dem.BedSpec()
+    earth = dem.similarity_groups(bed, 9.81, 15640.0)
+    bennu = dem.similarity_groups(bed, 6.27e-5, 0.1)
+    assert earth["pi_e"] == pytest.approx(1.3e6, rel=0.01)  # dem_similarity.md table, L = 1 m
+    assert bennu["pi_e"] / earth["pi_e"] == pytest.approx(9.81 / 6.27e-5)
+    assert earth["bond_dem"] == pytest.approx(bennu["bond_dem"], rel=1e-3) == pytest.approx(9.37e-5, rel=0.01)
+    assert dem.similarity_groups(bed, 9.81, 0.0)["bond_dem"] is None
+    thin = dem.similarity_groups(dem.BedSpec(length=2 * bed.r_mean), 9.81, 0.0)
+    assert thin["pi_e"] / earth["pi_e"] == pytest.approx(1.0 / (2 * bed.r_mean))
+
+
+def _control_member(tiny, g):
+    from dem_reference._pipeline import similar_bed, similar_material
+
+    root, bed, num, earth = tiny
+    spec = dem.BedSpec(n_grains=120, width=0.04, fixed_layer=2.5e-3,
+                       material=similar_material(bed.material, 9.81, g))
+    mapped = similar_bed(earth, spec, num, g=g, root=root)
+    imp = dem.run_impact(mapped, spec, num, dem.ImpactSpec(speed=drft.speed_from_froude(5.5, g), angle_deg=20.0,
+                                                            t_max=0.3), keep_history=False, root=root)
+    t = pd.read_csv(imp.path / "trajectory.csv")
+    a = imp.info["impact"]["radius"]
+    return np.column_stack([t["t"] / math.sqrt(a / g), t["x"] / a, t["z"] / a, t["u"] / math.sqrt(g * a)])
+
+
+def test_null_control_collapses_to_round_off(tiny):
+    """E ~ g, eta_n0 ~ sqrt(g), every protocol time ~ 1/sqrt(g), the same bed: the LAMMPS
+    equations are the same in scaled variables. A dimensional constant anywhere in the
+    pipeline (a step cap in seconds, a speed cap in m/s) breaks this."""
+    earth = _control_member(tiny, 9.81)
+    assert (earth[:, 3] != earth[0, 3]).any()  # the disc did hit the bed
+    # A power of 4 scales every float exactly: bit-identical trajectories.
+    quarter = _control_member(tiny, 9.81 / 4**8)
+    np.testing.assert_array_equal(quarter[:, 1:3], earth[:, 1:3])
+    np.testing.assert_allclose(quarter[:, 3], earth[:, 3], rtol=1e-8)  # u: 9 printed digits
+    # Bennu's real ratio: round-off only (the CSV keeps 9 digits).
+    assert np.abs(_control_member(tiny, 6.27e-5)[:, 1:3] - earth[:, 1:3]).max() < 1e-6
+
+
+def test_restart_handover_keeps_contact_history(tiny, tmp_path):
+    """An impact continued from a mid-run checkpoint through the pipeline's restart
+    prologue equals the same impact run straight through."""
+    from dem_reference._pipeline import _from_restart
+
+    root, bed, num, earth = tiny
+    imp = dem.run_impact(earth, bed, num, dem.ImpactSpec(speed=1.5, angle_deg=30.0, t_max=0.6), root=root)
+    lines = [ln for ln in (imp.path / "in.lammps").read_text().splitlines() if not ln.startswith("fix halt")]
+    main_run = next(i for i, ln in enumerate(lines) if ln.startswith("run ") and "post" not in ln)
+    n = 1500
+    probe = 'print "DISC $(x[121]:%.17g) $(y[121]:%.17g) $(vx[121]:%.17g) $(vy[121]:%.17g)"'
+
+    def run(name, text):
+        folder = tmp_path / name
+        folder.mkdir()
+        (folder / "in.lammps").write_text(text)
+        dem.run_deck(folder / "in.lammps")
+        if name == "first":
+            return None
+        line = next(ln for ln in (folder / "in.log").read_text().splitlines() if ln.startswith("DISC"))
+        return np.array(line.split()[1:], dtype=float)
+
+    straight = run("straight", "\n".join([*lines[:main_run], f"run {2 * n}", probe]))
+    (tmp_path / "mid").mkdir()
+    run("first", "\n".join([*lines[:main_run], f"run {n}", f"write_restart {tmp_path / 'mid' / 'bed.restart'}",
+                           f"write_data {tmp_path / 'mid' / 'bed.data'} nocoeff"]))
+    mid = dem.Stage("impact", "mid", tmp_path / "mid", {})
+    setup = [ln for ln in lines[:main_run] if ln.startswith(("fix grav", "fix nve", "fix twod", "timestep"))]
+    cont = run("second", "\n".join([_from_restart(mid, bed, num, 0.0, multi=True), *setup, f"run {n}", probe]))
+    groups = ["group disc type 2", "group moving union mobile disc"]  # a data file holds no groups
+    lost = run("data", "\n".join([_from_restart(mid, bed, num, 0.0, multi=True, keep_history=False), *groups, *setup,
+                                   f"run {n}", probe]))
+    a, v = dem.ImpactSpec(1, 30).radius, math.sqrt(9.81 * dem.ImpactSpec(1, 30).radius)
+    err = np.abs(cont - straight) / [a, a, v, v]
+    err_lost = np.abs(lost - straight) / [a, a, v, v]
+    # Measured: 1e-6 a and 1.3e-4 sqrt(g a) (neighbour lists rebuilt in another order);
+    # dropping the tangential history costs 10x or more.
+    assert err[:2].max() < 2e-6 and err[2:].max() < 1e-3
+    assert err.max() < 0.1 * err_lost.max()
 
 
 def test_bundled_reference_tables_are_consistent():
@@ -125,7 +249,7 @@ def test_lookup_only_finds_cached_stages_and_never_computes(tiny):
 def _tiny_map_plan(bed, num, **kw):
     ref = dem.ReferencePlan(bed=bed, numerics=num)
     return dem.MapPlan(reference=ref, gravities=("earth",), speeds_earth=(1.5,), angles_deg=(30.0, 60.0),
-                       t_max=(("earth", 0.6),), keep_every=1, **kw)
+                       t_max=0.6, keep_every=1, **kw)
 
 
 def test_map_runs_resumes_and_exports_in_the_sweep_schema(tiny, tmp_path):
@@ -175,3 +299,27 @@ def test_export_reference_refuses_to_drop_bundled_runs_and_keeps_maps(tiny, tmp_
     assert any(m.startswith("plate earth") and "below the mobile bed" in m for m in prov["missing"])
     assert (out / "maps" / "map_runs.csv").read_text() == "run_id\nimpact-x\n"
     assert earth.key in set(pd.read_csv(out / "beds.csv")["bed_id"])
+
+
+def test_export_map_refuses_to_drop_bundled_map_runs(tiny, tmp_path):
+    root, bed, num, earth = tiny
+    out = tmp_path / "maps"
+    out.mkdir()
+    (out / "map_runs.csv").write_text("run_id\nimpact-0123456789abcdef\n")
+    empty = tmp_path / "empty-cache"
+    with pytest.raises(dem.DemError, match="would drop 1 bundled runs"):
+        dem.export_map([_tiny_map_plan(bed, num)], root=empty, out=out)
+    assert (out / "map_runs.csv").read_text() == "run_id\nimpact-0123456789abcdef\n"
+
+
+def test_damaged_stage_record_counts_as_missing(tiny, tmp_path):
+    from dem_reference._pipeline import StageMissing, lookup_only
+
+    root, bed, num, earth = tiny
+    copy = tmp_path / "cache"
+    import shutil
+
+    shutil.copytree(earth.path, copy / earth.path.name)
+    (copy / earth.path.name / "stage.json").write_text('{"kind": "settle", "ke')  # truncated
+    with lookup_only(), pytest.raises(StageMissing, match="damaged stage.json"):
+        dem.settle_bed(bed, num, g=9.81, root=copy)
