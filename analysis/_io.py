@@ -1,51 +1,534 @@
-"""Whole-or-nothing file writing: every file goes to a temporary name, then is renamed."""
+"""Files in and out: whole-or-nothing writes, strict JSON, output-path checks and table reading.
+
+Every file is written to a temporary name in its folder, then renamed into place, so a
+reader sees the old file or the new one, never a part. A CSV's units file is renamed first,
+so a CSV never exists without its units. JSON is strict: non-finite values are written as
+`null`. Tables are read against a `Schema`; anything that does not fit is refused with one
+`drft.ParameterError` line naming the parameter, and the row and column where it applies.
+"""
 
 from __future__ import annotations
 
+import csv
+import io
 import json
+import math
 import os
+import stat
 import tempfile
-from pathlib import Path
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path, PurePath
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
-__all__ = ["write_csv", "write_json", "write_text", "save_figure"]
+from drft import ParameterError
+
+__all__ = [
+    "Column",
+    "Schema",
+    "json_text",
+    "write_csv",
+    "write_json",
+    "write_text",
+    "save_figure",
+    "check_output_path",
+    "read_table",
+    "validate_frame",
+]
+
+# ----------------------------------------------------------------------------- JSON
 
 
-def _atomic(path: Path, write) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
+def _key(k: Any) -> str:
+    """A dict key as the string JSON writes (so `sort_keys` works on mixed keys too)."""
+    if isinstance(k, np.generic):
+        k = k.item()
+    if isinstance(k, bool) or k is None:
+        return json.dumps(k)
+    if isinstance(k, float):
+        return float.__repr__(k)  # also 'nan', 'inf', '-inf': a key is a string anyway
+    if isinstance(k, int):
+        return int.__repr__(k)
+    return str(k)
+
+
+def _plain(obj: Any) -> Any:
+    """`obj` with containers made JSON-native and every non-finite float made None."""
+    if isinstance(obj, dict):
+        return {_key(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple, set, frozenset)):
+        return [_plain(v) for v in obj]
+    if isinstance(obj, (np.ndarray, pd.Series, pd.Index)):
+        return _plain(obj.tolist())  # a 0-d array gives a scalar
+    if isinstance(obj, pd.DataFrame):
+        return _plain(obj.to_dict("records"))
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, PurePath):
+        return str(obj)
+    if obj is pd.NA or obj is pd.NaT:
+        return None
+    return obj
+
+
+def json_text(obj: Any, **kw: Any) -> str:
+    """Strict JSON text of `obj`: non-finite values are written as null.
+
+    NaN, +inf and -inf (Python floats, numpy scalars, inside dicts, lists, tuples, sets,
+    numpy arrays and pandas objects) become `null`, so any strict parser reads the result.
+    Numpy integers, floats and booleans become plain numbers and booleans, paths become
+    strings, DataFrames lists of records; other objects go through `default` (`str`
+    unless given). Dict keys that are not JSON-native become strings.
+
+    Arguments:
+        obj: what to write.
+        **kw: passed to `json.dumps` (`indent`, `sort_keys`, `default`, ...);
+            `allow_nan` is ignored: it is always False.
+
+    Returns:
+        The JSON text.
+    """
+    kw.pop("allow_nan", None)
+    default = kw.pop("default", str)
+    return json.dumps(_plain(obj), allow_nan=False, default=lambda o: _plain(default(o)), **kw)
+
+
+# ----------------------------------------------------------------------------- writing
+
+
+def _umask() -> int:
+    try:  # Linux: read it without changing it (os.umask would, briefly, for every thread)
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def _final_mode(path: Path) -> int:
+    """The mode a plain `open(path, "w")` would leave: the file's own, or 0o666 & ~umask."""
     try:
-        write(Path(tmp))
-        os.replace(tmp, path)
+        st = path.stat()
+    except OSError:
+        return 0o666 & ~_umask()
+    return stat.S_IMODE(st.st_mode) if stat.S_ISREG(st.st_mode) else 0o666 & ~_umask()
+
+
+def _atomic_many(items: Sequence[tuple[Path, Callable[[Path], object]]]) -> None:
+    """Write every `(path, writer)` to a temporary file, then rename them into place in order."""
+    temps: list[Path] = []
+    try:
+        for path, write in items:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+            os.close(fd)
+            temps.append(Path(tmp))
+            write(Path(tmp))
+            os.chmod(tmp, _final_mode(path))
+        for (path, _), tmp in zip(items, temps, strict=True):
+            os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        for tmp in temps:
+            tmp.unlink(missing_ok=True)
         raise
+
+
+def _atomic(path: Path, write: Callable[[Path], object]) -> Path:
+    path = Path(path)
+    _atomic_many([(path, write)])
     return path
 
 
 def write_text(path: Path, text: str) -> Path:
-    """Write text whole or not at all."""
-    return _atomic(path, lambda p: p.write_text(text))
+    """Write UTF-8 text whole or not at all.
+
+    The file gets the mode a plain `open()` would give it (its current mode if it exists,
+    else 0o666 minus the umask).
+
+    Returns:
+        The path written.
+    """
+    return _atomic(path, lambda p: p.write_text(text, encoding="utf-8"))
 
 
 def write_json(path: Path, obj: Any) -> Path:
-    """Write JSON whole or not at all."""
-    return write_text(path, json.dumps(obj, indent=2, default=str) + "\n")
+    """Write strict JSON (see `json_text`: non-finite values are written as null), whole or not at all."""
+    return write_text(path, json_text(obj, indent=2) + "\n")
 
 
 def write_csv(path: Path, df: pd.DataFrame, units: dict[str, str] | None = None) -> Path:
-    """Write a table as CSV whole or not at all, with its column units in `<path>.units.json`."""
-    out = _atomic(path, lambda p: df.to_csv(p, index=False, float_format="%.10g"))
+    """Write a table as CSV whole or not at all, with its column units in `<path>.units.json`.
+
+    Both files are written to temporary names; the units file is renamed into place first
+    and the CSV last, so a CSV never exists without its units. NaN cells are written empty.
+
+    Arguments:
+        path: the CSV file.
+        df: the table (its index is not written).
+        units: unit per column (SI; "" where none); None writes no units file.
+
+    Returns:
+        The CSV path.
+    """
+    path = Path(path)
+    items: list[tuple[Path, Callable[[Path], object]]] = []
     if units is not None:
-        write_json(Path(str(path) + ".units.json"), {c: units.get(c, "") for c in df.columns})
-    return out
+        text = json_text({c: units.get(c, "") for c in df.columns}, indent=2) + "\n"
+        items.append((Path(str(path) + ".units.json"), lambda p: p.write_text(text, encoding="utf-8")))
+    items.append((path, lambda p: df.to_csv(p, index=False, float_format="%.10g")))
+    _atomic_many(items)
+    return path
 
 
 def save_figure(fig, path: Path, **kwargs) -> Path:
     """Save a matplotlib figure whole or not at all (format from the suffix)."""
     fmt = Path(path).suffix.lstrip(".") or "png"
     return _atomic(path, lambda p: fig.savefig(p, format=fmt, **kwargs))
+
+
+def _nearest_existing(path: Path) -> Path:
+    for q in (path, *path.parents):
+        if q.exists():
+            return q
+    return Path(".")  # pragma: no cover - "." or "/" always exists
+
+
+def check_output_path(path: str | os.PathLike, *, parameter: str = "out", directory: bool = False,
+                      exists_ok: bool = True) -> Path:
+    """Refuse an output path that cannot be written, before any computation.
+
+    Arguments:
+        path: the output file (or folder, with `directory=True`).
+        parameter: the name given in the error (the command-line option, say `--out`).
+        directory: the output is a folder that files are written into; it may exist.
+        exists_ok: False refuses a path that exists already (outputs that must not
+            overwrite anything).
+
+    Returns:
+        `path` as a Path.
+
+    Raises:
+        drft.ParameterError: the path is an existing folder (file output), an existing
+            file (folder output), exists and `exists_ok` is False, lies under a file, or
+            its nearest existing folder cannot be written.
+    """
+    p = Path(path)
+    what = "folder" if directory else "file"
+    if p.exists() or p.is_symlink():
+        if not exists_ok:
+            raise ParameterError(parameter, str(p), f"a path that does not exist yet (not overwriting an existing {what})")
+        if directory and not p.is_dir():
+            raise ParameterError(parameter, str(p), "a folder (this is an existing file)")
+        if not directory and p.is_dir():
+            raise ParameterError(parameter, str(p), "a file path (this is an existing folder)")
+        if not directory and not p.is_file():
+            raise ParameterError(parameter, str(p), "a regular file path (this is a device, pipe or socket)")
+    base = _nearest_existing(p if directory and p.is_dir() else p.parent)
+    if not base.is_dir():
+        raise ParameterError(parameter, str(p), f"a path inside folders ({base} is a file)")
+    if not os.access(base, os.W_OK | os.X_OK):
+        raise ParameterError(parameter, str(p), f"a path in a writable folder ({base} is not writable)")
+    return p
+
+
+# ----------------------------------------------------------------------------- tables
+
+_NUMBER_KINDS = ("number", "integer")
+_MISSING = frozenset({"", "nan", "na", "n/a", "null", "none"})
+
+
+@dataclass(frozen=True)
+class Column:
+    """One column of a table schema.
+
+    Attributes:
+        name: the column's header.
+        kind: `number` (float), `integer`, `category` (one of `choices`) or `text` (non-empty).
+        unit: SI unit, for messages ("" for none).
+        lo, hi: accepted range of a number (inclusive unless `lo_open` / `hi_open`).
+        choices: accepted values of a category.
+        required: the table must have this column (else it is checked only where present).
+        missing_ok: empty / NaN cells are accepted (numbers become NaN, text "").
+        inf_ok: +-inf is accepted (if inside the range).
+    """
+
+    name: str
+    kind: str = "number"
+    unit: str = ""
+    lo: float = -math.inf
+    hi: float = math.inf
+    lo_open: bool = False
+    hi_open: bool = False
+    choices: tuple[str, ...] = ()
+    required: bool = True
+    missing_ok: bool = False
+    inf_ok: bool = False
+
+    def accepted(self) -> str:
+        """What the column accepts, in words."""
+        if self.kind == "category":
+            text = "one of " + ", ".join(self.choices)
+        elif self.kind == "text":
+            text = "non-empty text"
+        else:
+            text = ("an integer" if self.kind == "integer" else "a finite number" if not self.inf_ok else "a number")
+            if self.lo > -math.inf and self.hi < math.inf:
+                text += f" in {'(' if self.lo_open else '['}{self.lo:g}, {self.hi:g}{')' if self.hi_open else ']'}"
+            elif self.lo > -math.inf:
+                text += f" {'>' if self.lo_open else '>='} {self.lo:g}"
+            elif self.hi < math.inf:
+                text += f" {'<' if self.hi_open else '<='} {self.hi:g}"
+            text += f" {self.unit}".rstrip() + (" (inf allowed)" if self.inf_ok else "")
+        return text + (" or empty" if self.missing_ok else "")
+
+    def convert(self, values: pd.Series) -> tuple[np.ndarray, np.ndarray]:
+        """The column's values converted, and a mask of the cells it refuses."""
+        if self.kind in _NUMBER_KINDS:
+            return self._numbers(values)
+        text = np.array(["" if _is_blank(v) else str(v).strip() for v in values], dtype=object)
+        bad = (text == "") & (not self.missing_ok)
+        if self.kind == "category":
+            bad |= (text != "") & ~np.isin(text, self.choices)
+        return text, np.asarray(bad, dtype=bool)
+
+    def _numbers(self, values: pd.Series) -> tuple[np.ndarray, np.ndarray]:
+        x, missing, wrong = _floats(values)
+        finite = np.isfinite(x)
+        ok = finite | (np.isinf(x) & self.inf_ok)
+        with np.errstate(invalid="ignore"):
+            ok &= (x > self.lo if self.lo_open else x >= self.lo) & (x < self.hi if self.hi_open else x <= self.hi)
+            if self.kind == "integer":
+                ok &= ~finite | ((np.floor(x) == x) & (np.abs(x) < 2.0**63))
+        bad = wrong | (missing & ~np.bool_(self.missing_ok)) | (~missing & ~wrong & ~ok)
+        if self.kind == "integer" and not bad.any() and not missing.any() and finite.all():
+            return x.astype(np.int64), bad
+        return x, bad
+
+
+def _is_blank(v: Any) -> bool:
+    """An empty cell: None, NA, NaN or blank text (text columns; "nan" is text there)."""
+    if v is None or v is pd.NA or v is pd.NaT:
+        return True
+    if isinstance(v, (float, np.floating)):
+        return bool(np.isnan(v))
+    return isinstance(v, str) and not v.strip()
+
+
+def _is_missing(v: Any) -> bool:
+    """A missing number: an empty cell or a NaN token (`nan`, `NA`, `null`, ...)."""
+    return _is_blank(v) or (isinstance(v, str) and v.strip().lower() in _MISSING)
+
+
+def _floats(values: pd.Series) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(floats, missing mask, not-a-number mask) of a column of numbers or strings."""
+    if pd.api.types.is_numeric_dtype(values.dtype) and not pd.api.types.is_bool_dtype(values.dtype):
+        x = values.to_numpy(dtype=float, na_value=np.nan)
+        return x, np.isnan(x), np.zeros(len(x), dtype=bool)
+    n = len(values)
+    x, missing, wrong = np.full(n, np.nan), np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+    for i, v in enumerate(values.tolist()):
+        if _is_missing(v):
+            missing[i] = True
+        elif isinstance(v, (bool, np.bool_)):
+            wrong[i] = True
+        else:
+            try:
+                x[i] = float(v.strip() if isinstance(v, str) else v)
+            except (TypeError, ValueError, OverflowError):
+                wrong[i] = True
+            else:
+                missing[i] = bool(np.isnan(x[i]))
+    return x, missing, wrong
+
+
+@dataclass(frozen=True)
+class Schema:
+    """The columns of a table, and which of them identify a row.
+
+    Attributes:
+        name: what the table is, for messages ("plate runs").
+        columns: its columns (others in a table are kept, unchecked).
+        key: a column naming each row in messages (`run_id`), or None.
+        unique: columns whose values must not repeat.
+    """
+
+    name: str
+    columns: tuple[Column, ...]
+    key: str | None = None
+    unique: tuple[str, ...] = field(default=())
+
+    def __getitem__(self, name: str) -> Column:
+        for c in self.columns:
+            if c.name == name:
+                return c
+        raise KeyError(name)
+
+    def subset(self, names: Iterable[str], name: str | None = None) -> Schema:
+        """This schema restricted to `names` (all required)."""
+        cols = tuple(replace(self[n], required=True) for n in names)
+        keep = {c.name for c in cols}
+        return Schema(name or self.name, cols, self.key if self.key in keep else None,
+                      tuple(u for u in self.unique if u in keep))
+
+    def describe(self) -> str:
+        """The required columns, in words."""
+        cols = ", ".join(f"{c.name} [{c.unit}]" if c.unit else c.name for c in self.columns if c.required)
+        return f"a {self.name} table with columns {cols}"
+
+
+def _where(parameter: str, source: str | None) -> str:
+    return f"{parameter} ({source})" if source else parameter
+
+
+def _cell(v: Any) -> Any:
+    return v.item() if isinstance(v, np.generic) else v
+
+
+def validate_frame(df: pd.DataFrame, schema: Schema, *, parameter: str, source: str | None = None) -> pd.DataFrame:
+    """Check a table against `schema` and return a copy with its columns converted.
+
+    Arguments:
+        df: the table (a DataFrame; cells may be numbers or text).
+        schema: what it must hold.
+        parameter: the name given in errors (`runs`, `--from-csv`, ...).
+        source: where the table came from (a file name), added to errors.
+
+    Returns:
+        A copy of `df` (same index) with the schema's columns as float, int64 or str.
+
+    Raises:
+        drft.ParameterError: no rows, repeated or missing columns, or a refused cell: the
+            message names the first bad row (1-based among the data rows, the header not
+            counted; with the row's key where the schema has one) and its column.
+    """
+    where = _where(parameter, source)
+    if not isinstance(df, pd.DataFrame):
+        raise ParameterError(parameter, type(df).__name__, f"{schema.describe()} (a pandas DataFrame)")
+    if df.columns.duplicated().any():
+        dup = sorted({str(c) for c in df.columns[df.columns.duplicated()]})
+        raise ParameterError(where, "repeated column(s) " + ", ".join(dup), "each column once")
+    missing = [c.name for c in schema.columns if c.required and c.name not in df.columns]
+    if missing:
+        raise ParameterError(where, "missing column(s) " + ", ".join(missing), schema.describe())
+    if len(df) == 0:
+        raise ParameterError(where, "no rows", f"{schema.describe()}, and at least one row")
+    out = df.copy()
+    first: tuple[int, int, Column] | None = None
+    for j, col in enumerate(c for c in schema.columns if c.name in df.columns):
+        values, bad = col.convert(df[col.name])
+        if bad.any() and (first is None or int(np.argmax(bad)) < first[0]):
+            first = (int(np.argmax(bad)), j, col)
+        out[col.name] = values.astype(str) if values.dtype == object else values
+    if first is not None:
+        row, _, col = first
+        raise ParameterError(_row_name(where, df, schema, row, col.name), _cell(df[col.name].iloc[row]), col.accepted())
+    for name in schema.unique:
+        dup = out[name].duplicated(keep="first").to_numpy()
+        if dup.any():
+            row = int(np.argmax(dup))
+            raise ParameterError(_row_name(where, df, schema, row, name), _cell(df[name].iloc[row]),
+                                 f"a value not used in any earlier row (each {name} once)")
+    return out
+
+
+def _row_name(where: str, df: pd.DataFrame, schema: Schema, row: int, column: str) -> str:
+    key = ""
+    if schema.key and schema.key in df.columns and schema.key != column:
+        key = f" ({schema.key} {_cell(df[schema.key].iloc[row])!r})"
+    return f"{where}, row {row + 1}{key}, column {column!r}"
+
+
+def _read_text(path: Path, parameter: str) -> str:
+    if not (path.exists() or path.is_symlink()):
+        raise ParameterError(parameter, str(path), "an existing CSV file")
+    if path.is_dir():
+        raise ParameterError(parameter, str(path), "a CSV file (this is a folder)")
+    if not path.is_file():
+        raise ParameterError(parameter, str(path), "a regular CSV file (this is a device, pipe or socket)")
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise ParameterError(parameter, str(path), f"a readable CSV file ({exc.strerror or exc})") from None
+    where = _where(parameter, str(path))
+    if b"\x00" in data:
+        raise ParameterError(where, "binary content (a NUL byte)", "a CSV file of UTF-8 text")
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ParameterError(where, f"bytes that are not UTF-8 text (at byte {exc.start})",
+                             "a CSV file of UTF-8 text") from None
+
+
+def _parse_csv(text: str, where: str, schema: Schema) -> pd.DataFrame:
+    if not text.strip():
+        raise ParameterError(where, "an empty file", f"{schema.describe()}: a header and at least one row")
+    reader = csv.reader(io.StringIO(text, newline=""))
+    header: list[str] | None = None
+    rows: list[list[str]] = []
+    try:
+        for fields in reader:
+            if not fields or (len(fields) == 1 and not fields[0].strip() and (header is None or len(header) > 1)):
+                continue  # a blank line
+            if header is None:
+                header = [f.strip() for f in fields]
+            elif len(fields) != len(header):
+                raise ParameterError(f"{where}, line {reader.line_num}", f"{len(fields)} fields",
+                                     f"{len(header)} fields, as in the header")
+            else:
+                rows.append(fields)
+    except csv.Error as exc:
+        raise ParameterError(f"{where}, line {reader.line_num}", "malformed CSV", f"CSV text ({exc})") from None
+    if header is None:  # only blank fields, e.g. a lone quote
+        raise ParameterError(where, "no header row", f"{schema.describe()}: a header and at least one row")
+    if "" in header:
+        raise ParameterError(where, f"an empty name in the header (column {header.index('') + 1})",
+                             "a header naming every column")
+    if not rows:
+        raise ParameterError(where, "a header and no rows", f"{schema.describe()}, and at least one row")
+    return pd.DataFrame(rows, columns=header, dtype=object)
+
+
+def _infer(df: pd.DataFrame, schema: Schema) -> pd.DataFrame:
+    """Columns outside the schema: numbers where every cell is one, else text."""
+    known = {c.name for c in schema.columns}
+    for name in df.columns:
+        if name not in known:
+            x, missing, wrong = _floats(df[name])
+            if not wrong.any() and not missing.all():
+                df[name] = x
+    return df
+
+
+def read_table(path: str | os.PathLike, schema: Schema, *, parameter: str) -> pd.DataFrame:
+    """Read a CSV table and check it against `schema`.
+
+    Arguments:
+        path: the CSV file (UTF-8, comma-separated, one header row).
+        schema: the columns it must hold (e.g. `analysis.fitting.PLATE_RUNS`,
+            `analysis.tables.SWEEP_SCHEMA`).
+        parameter: the name given in errors (the command-line argument, say `--from-csv`).
+
+    Returns:
+        The table: schema columns converted (float, int64, str), other columns numbers
+        where every cell is one, else text.
+
+    Raises:
+        drft.ParameterError: one line, for a missing file, a folder, binary content, an
+            empty or header-only file, repeated or missing columns (named), rows with more
+            or fewer fields than the header (line named), and cells outside their column's
+            accepted values: non-numbers, NaN or inf in number columns, out of range, a
+            category outside its set, empty text (row and column named).
+    """
+    p = Path(path)
+    text = _read_text(p, parameter)
+    where = _where(parameter, str(p))
+    df = _parse_csv(text, where, schema)
+    return _infer(validate_frame(df, schema, parameter=parameter, source=str(p)), schema)

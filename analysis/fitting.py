@@ -13,8 +13,39 @@ import numpy as np
 import pandas as pd
 
 import drft
+from drft._errors import check_positive, check_range
 
-__all__ = ["PAPER_ALPHA_LAMBDA", "steady_mean", "fit_plate", "tensile_table"]
+from ._io import Column, Schema, validate_frame
+
+__all__ = ["PAPER_ALPHA_LAMBDA", "PLATE_RUNS", "PLATE_RECORDS", "steady_mean", "fit_plate", "tensile_table"]
+
+#: One row per plate run (`dem_reference/data/plate_runs.csv`); `fit_plate` needs run_id, speed, height.
+PLATE_RUNS = Schema("plate runs", (
+    Column("run_id", "text"),
+    Column("speed", unit="m/s", lo=0.0, lo_open=True),
+    Column("height", unit="m", lo=0.0, lo_open=True),
+    Column("bed_id", "text", required=False),
+    Column("gravity", "text", required=False),
+    Column("g", unit="m/s^2", lo=0.0, lo_open=True, required=False),
+    Column("gamma_s", unit="J/m^2", lo=0.0, required=False),
+    Column("top_depth", unit="m", lo=0.0, required=False),
+    Column("distance", unit="m", lo=0.0, lo_open=True, required=False),
+    Column("dt", unit="s", lo=0.0, lo_open=True, required=False),
+    Column("rows", "integer", lo=0.0, required=False),
+    Column("wall_s", unit="s", lo=0.0, required=False),
+), key="run_id", unique=("run_id",))
+
+#: Force records of plate runs (`dem_reference/data/plate_records.csv`); forces per metre out of plane.
+PLATE_RECORDS = Schema("plate records", (
+    Column("run_id", "text"),
+    Column("depth_centroid", unit="m", lo=0.0, lo_open=True),
+    Column("fx", unit="N/m"),
+    Column("fz", unit="N/m"),
+    Column("t", unit="s", lo=0.0, required=False),
+    Column("displacement", unit="m", required=False),
+    Column("depth_top", unit="m", required=False),
+    Column("depth_bottom", unit="m", required=False),
+), key="run_id")
 
 #: Paper Table alpha_lambda (alpha in N/cm^3 as printed).
 PAPER_ALPHA_LAMBDA = pd.DataFrame(
@@ -24,18 +55,23 @@ PAPER_ALPHA_LAMBDA = pd.DataFrame(
 )
 
 
-def steady_mean(values: np.ndarray, skip: float = 0.3, blocks: int = 8) -> tuple[float, float]:
-    """Mean of a record after its first `skip` fraction, and its block-averaged standard error."""
+def steady_mean(values: np.ndarray, skip: float = 0.3, blocks: int = 8, *,
+                name: str = "record length") -> tuple[float, float]:
+    """Mean of a record after its first `skip` fraction, and its block-averaged standard error.
+
+    Raises:
+        drft.ParameterError: (named `name`) fewer than `blocks` samples after the transient.
+    """
     v = np.asarray(values, dtype=float)
     v = v[int(len(v) * skip):]
     if len(v) < blocks:
-        raise drft.ParameterError("record length", len(v), f">= {blocks} samples after the transient")
+        raise drft.ParameterError(name, len(v), f">= {blocks} samples after the transient")
     means = np.array([b.mean() for b in np.array_split(v, blocks)])
     return float(v.mean()), float(means.std(ddof=1) / np.sqrt(blocks))
 
 
 def _through_origin(x: np.ndarray, y: np.ndarray, yerr: np.ndarray) -> tuple[float, float]:
-    floor = max(1e-12 * float(np.max(np.abs(y))), 1e-300)  # noise-free records: equal weights
+    floor = max(1e-12 * float(np.max(np.abs(y))), 1e-150)  # noise-free records: equal weights
     w = 1.0 / np.maximum(yerr, floor) ** 2
     slope = float(np.sum(w * x * y) / np.sum(w * x * x))
     err = float(np.sqrt(1.0 / np.sum(w * x * x)))
@@ -50,24 +86,41 @@ def fit_plate(runs: pd.DataFrame, records: pd.DataFrame, *, rho_c: float, qs_spe
     """alpha_x, alpha_z [N/m^3], lambda [-] and zeta (li2013) from one series of plate runs.
 
     Arguments:
-        runs: one row per run: `run_id`, `speed` [m/s], `height` [m]; one bed.
-        records: `run_id`, `depth_centroid` [m], `fx`, `fz` [N per m].
-        rho_c: critical density of the bed [kg/m^3].
-        qs_speed: speeds up to this are quasi-static [m/s] (default: the slowest run).
-        skip: fraction of each record discarded as transient.
+        runs: one row per run (schema `PLATE_RUNS`): `run_id` (unique), `speed` > 0 [m/s],
+            `height` > 0 [m]; one bed.
+        records: (schema `PLATE_RECORDS`) `run_id`, `depth_centroid` > 0 [m], `fx`, `fz`
+            [N per m], all finite; rows for every run.
+        rho_c: critical density of the bed [kg/m^3], > 0.
+        qs_speed: speeds up to this are quasi-static [m/s] (default: the slowest run); at
+            least the slowest run's speed.
+        skip: fraction of each record discarded as transient, in [0, 1).
 
     Returns:
         dict with alpha_x, alpha_z [N/m^3] and their errors, lambda and its error (NaN if
         no run is faster than quasi-static), zeta_li2013 [N/m^3], and per-run stresses.
+
+    Raises:
+        drft.ParameterError: a table that does not fit its schema (the row and column are
+            named: NaN, inf, a speed or height <= 0, a missing column, no rows), a run
+            without records or with too few samples, or rho_c, qs_speed, skip out of range.
     """
-    if runs.empty:
-        raise drft.ParameterError("runs", "empty", "at least one plate run")
-    qs = runs["speed"].min() if qs_speed is None else qs_speed
+    runs = validate_frame(runs, PLATE_RUNS, parameter="runs")
+    records = validate_frame(records, PLATE_RECORDS, parameter="records")
+    rho_c = check_positive("rho_c", rho_c, "kg/m^3")
+    skip = check_range("skip", skip, 0.0, 1.0, hi_open=True)
+    slowest = float(runs["speed"].min())
+    qs = slowest if qs_speed is None else check_positive("qs_speed", qs_speed, "m/s")
+    if qs < slowest:
+        raise drft.ParameterError("qs_speed", qs_speed, f">= the slowest run's speed, {slowest:g} m/s")
+    by_run = dict(tuple(records.groupby("run_id", sort=False)))
     rows = []
     for _, r in runs.iterrows():
-        rec = records[records["run_id"] == r["run_id"]]
-        sx, ex = steady_mean(-rec["fx"].to_numpy() / r["height"], skip)
-        sz, ez = steady_mean(rec["fz"].to_numpy() / r["height"], skip)
+        rec = by_run.get(r["run_id"])
+        if rec is None:
+            raise drft.ParameterError("records", f"no rows for run_id {r['run_id']!r}", "records for every run in runs")
+        name = f"records of run_id {r['run_id']!r}"
+        sx, ex = steady_mean(-rec["fx"].to_numpy() / r["height"], skip, name=name)
+        sz, ez = steady_mean(rec["fz"].to_numpy() / r["height"], skip, name=name)
         rows.append({"run_id": r["run_id"], "speed": float(r["speed"]), "depth": float(rec["depth_centroid"].iloc[0]),
                      "stress_x": sx, "stress_x_err": ex, "stress_z": sz, "stress_z_err": ez})
     per = pd.DataFrame(rows)

@@ -9,6 +9,7 @@ it says c* is scaled "with g/g*" (notes section 4 item 5).
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections.abc import Sequence
 
@@ -16,6 +17,7 @@ import numpy as np
 import sympy as sp
 
 import drft
+from drft._errors import check_positive, check_range
 
 __all__ = ["vertical_residuals", "element_residuals", "symbolic_report", "numerical_collapse", "scaling_report"]
 
@@ -113,6 +115,16 @@ def symbolic_report() -> dict:
     }
 
 
+def _collapse_args(froude, angle_deg, cohesion_earth, gravities) -> tuple[float, float, float, list[float]]:
+    froude = check_positive("froude", froude)
+    angle_deg = check_range("angle_deg", angle_deg, 0.0, 90.0, lo_open=True, unit="deg")
+    cohesion_earth = check_range("cohesion_earth", cohesion_earth, 0.0, math.inf, unit="Pa")
+    gs = [drft.resolve_gravity(g) for g in gravities]
+    if len(gs) < 2:
+        raise drft.ParameterError("gravities", list(gravities), "at least two gravities to compare")
+    return froude, angle_deg, cohesion_earth, gs
+
+
 def numerical_collapse(
     froude: float = 8.0,
     angle_deg: float = 40.0,
@@ -125,12 +137,22 @@ def numerical_collapse(
     Speeds are Froude-scaled; cohesion is Bond-scaled (c = cohesion_earth g/g_E) in the
     first set and the same `cohesion_earth` [Pa] at every gravity in the second.
 
+    Arguments:
+        froude: Froude number v / sqrt(g a) [-], > 0.
+        angle_deg: impact angle [deg], in (0, 90].
+        cohesion_earth: cohesive traction on Earth [Pa], >= 0.
+        gravities: at least two (names or m/s^2).
+        settings: solver settings.
+
     Returns:
         dict with `max_deviation`, `max_deviation_unscaled` (lengths over a, compared on the
         common time grid against the first gravity), the outcomes per gravity for both sets
         and whether they agree.
+
+    Raises:
+        drft.ParameterError: an argument out of range (checked before any integration).
     """
-    gs = [drft.resolve_gravity(g) for g in gravities]
+    froude, angle_deg, cohesion_earth, gs = _collapse_args(froude, angle_deg, cohesion_earth, gravities)
     result = {}
     for label, scaled in (("", True), ("_unscaled", False)):
         curves, outcomes = [], []
@@ -155,5 +177,15 @@ def numerical_collapse(
 
 
 def scaling_report(**kwargs) -> dict:
-    """Symbolic and numerical parts together (what `drft scaling --json` prints)."""
+    """Symbolic and numerical parts together (what `drft scaling --json` prints).
+
+    Arguments:
+        **kwargs: those of `numerical_collapse`, checked before the (slow) symbolic part.
+
+    Raises:
+        drft.ParameterError: an argument of `numerical_collapse` out of range.
+    """
+    bound = inspect.signature(numerical_collapse).bind(**kwargs)
+    bound.apply_defaults()
+    _collapse_args(*(bound.arguments[k] for k in ("froude", "angle_deg", "cohesion_earth", "gravities")))
     return {**symbolic_report(), **numerical_collapse(**kwargs)}

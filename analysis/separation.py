@@ -17,6 +17,10 @@ import pandas as pd
 from scipy.optimize import least_squares
 
 from drft import GRAIN_DENSITY, IMPACTOR_RADIUS, ParameterError
+from drft._errors import check_positive, check_range
+
+from ._io import validate_frame
+from .tables import SWEEP_SCHEMA
 
 __all__ = [
     "C_G",
@@ -30,6 +34,24 @@ __all__ = [
 
 #: The paper's c_g [-].
 C_G = 1e5
+
+#: The columns a map needs for its boundary points (one map), and for fitting lines (several).
+_BOUNDARY = SWEEP_SCHEMA.subset(("speed", "angle_deg", "outcome"), "behaviour map")
+_MAPS = SWEEP_SCHEMA.subset(("g", "gamma_s", "speed", "angle_deg", "outcome"), "behaviour map")
+
+
+def _grid(name: str, values, lo: float, hi: float, unit: str, lo_open: bool = True) -> np.ndarray:
+    """`values` as a non-empty float array, each in the stated interval."""
+    accepted = f"numbers in {'(' if lo_open else '['}{lo:g}, {hi:g}] {unit}, at least one"
+    try:
+        x = np.atleast_1d(np.asarray(values, dtype=float)).ravel()
+    except (TypeError, ValueError):
+        raise ParameterError(name, values, accepted) from None
+    if x.size == 0:
+        raise ParameterError(name, "empty", accepted)
+    for v in x.tolist():
+        check_range(name, v, lo, hi, lo_open=lo_open, unit=unit)
+    return x
 
 
 def pi5(speed, g, gamma_s, a: float = IMPACTOR_RADIUS, rho: float = GRAIN_DENSITY, c_g: float = C_G):
@@ -64,13 +86,26 @@ def separation_angle(p5, A: float, B: float):
 def published_lines_on_grid(g: float, gamma_s: float, speeds, angles_deg) -> dict:
     """How much of a map's grid the published lines can describe.
 
+    Arguments:
+        g: gravity [m/s^2], > 0.
+        gamma_s: surface energy [J/m^2], >= 0.
+        speeds: the grid's speeds [m/s], at least one, each > 0.
+        angles_deg: the grid's angles [deg], at least one, each in (0, 90].
+
     Returns:
         dict: the coefficients, pi5 range, and for each line the fraction of grid speeds
         where it has a real angle inside the map's angle range.
+
+    Raises:
+        drft.ParameterError: any of them empty, non-finite or out of range.
     """
+    g = check_positive("g", g, "m/s^2")
+    gamma_s = check_range("gamma_s", gamma_s, 0.0, np.inf, unit="J/m^2")
+    speeds = _grid("speeds", speeds, 0.0, np.inf, "m/s")
+    angles = _grid("angles_deg", angles_deg, 0.0, 90.0, "deg")
     coeffs = published_coefficients(g, gamma_s)
-    p = pi5(np.asarray(speeds), g, gamma_s)
-    lo, hi = min(angles_deg), max(angles_deg)
+    p = pi5(speeds, g, gamma_s)
+    lo, hi = float(angles.min()), float(angles.max())
     out = {"g": g, "gamma_s": gamma_s, **coeffs, "pi5_min": float(p.min()), "pi5_max": float(p.max())}
     for line in ("rc", "ro"):
         th = separation_angle(p, coeffs[f"A_{line}"], coeffs[f"B_{line}"])
@@ -93,9 +128,18 @@ def boundary_points(df: pd.DataFrame, line: str) -> pd.DataFrame:
 
     Arguments:
         df: rows with `speed` [m/s], `angle_deg` [deg], `outcome`, and constant `g`, `gamma_s`.
+        line: `rc` or `ro`.
+
+    Returns:
+        DataFrame with `speed` [m/s] and `angle_deg` [deg] of each boundary point.
+
+    Raises:
+        drft.ParameterError: an unknown line, or a map with no rows, a missing column or a
+            bad cell (the sweep schema; row and column named).
     """
     if line not in _LOWER:
         raise ParameterError("line", line, "'rc' or 'ro'")
+    df = validate_frame(df, _BOUNDARY, parameter="map")
     rows = []
     for speed, col in df.groupby("speed"):
         col = col.sort_values("angle_deg")
@@ -124,7 +168,14 @@ def fit_separation(maps: pd.DataFrame, line: str, *, fit_cg: bool = False, c_g: 
         dict with A, B (and c_g), their standard errors from the Jacobian at the optimum
         scaled by the residual variance, the number of boundary points and the rms residual
         in theta^2 [rad^2].
+
+    Raises:
+        drft.ParameterError: an unknown line, maps with no rows, a missing column or a bad
+            cell (row and column named), or too few boundary points for the fit.
     """
+    if line not in _LOWER:
+        raise ParameterError("line", line, "'rc' or 'ro'")
+    maps = validate_frame(maps, _MAPS, parameter="maps")
     pts = []
     for (g, gs), m in maps.groupby(["g", "gamma_s"]):
         b = boundary_points(m, line)

@@ -7,7 +7,10 @@ import pandas as pd
 
 import drft
 
-__all__ = ["TRAJECTORY_UNITS", "SWEEP_UNITS", "trajectory_frame", "sweep_frame", "run_sweep", "summary"]
+from ._io import Column, Schema
+
+__all__ = ["TRAJECTORY_UNITS", "SWEEP_UNITS", "SWEEP_SCHEMA", "trajectory_frame", "sweep_frame", "run_sweep",
+           "summary"]
 
 TRAJECTORY_UNITS = {"t": "s", "x": "m", "z": "m", "phi": "rad", "u": "m/s", "w": "m/s", "omega": "rad/s"}
 
@@ -29,6 +32,35 @@ SWEEP_UNITS = {
     "runout": "m (final centre x minus x at first contact)",
     "n_steps": "-",
 }
+
+
+def _sweep_column(name: str, kind: str = "number", **kw) -> Column:
+    unit = SWEEP_UNITS[name].split(" ")[0]
+    return Column(name, kind, unit="" if unit in ("", "-") else unit, **kw)
+
+
+_OPTIONAL = {"required": False}
+
+#: The sweep / behaviour-map table (`drft sweep --out`, DEM maps, `drft map --from-csv`).
+#: Required: what a behaviour map needs; the other SWEEP_UNITS columns are checked where present.
+SWEEP_SCHEMA = Schema("sweep (behaviour map)", (
+    _sweep_column("g", lo=0.0, lo_open=True),
+    _sweep_column("gravity", "text"),
+    _sweep_column("speed", lo=0.0, lo_open=True),
+    _sweep_column("froude", lo=0.0, lo_open=True),
+    _sweep_column("angle_deg", lo=0.0, hi=90.0, lo_open=True),
+    _sweep_column("gamma_s", lo=0.0),
+    _sweep_column("outcome", "category", choices=tuple(drft.OUTCOMES)),
+    _sweep_column("cohesion", lo=0.0, **_OPTIONAL),
+    _sweep_column("bond", lo=0.0, lo_open=True, inf_ok=True, **_OPTIONAL),
+    _sweep_column("status", "text", **_OPTIONAL),
+    _sweep_column("t_end", lo=0.0, **_OPTIONAL),
+    _sweep_column("max_depth", **_OPTIONAL),
+    _sweep_column("x_final", **_OPTIONAL),
+    _sweep_column("z_final", **_OPTIONAL),
+    _sweep_column("runout", missing_ok=True, **_OPTIONAL),  # NaN: the disc never touched the bed
+    _sweep_column("n_steps", "integer", lo=0.0, **_OPTIONAL),
+))
 
 
 def trajectory_frame(traj: drft.Trajectory) -> pd.DataFrame:

@@ -62,3 +62,19 @@ def test_plate_figure_line_goes_through_noise_free_runs():
     assert len(fig.table) == 3 and set(fig.table["series"]) == {"synthetic"}
     x, y = fig.axes[0].get_lines()[-1].get_data()
     np.testing.assert_allclose(np.interp(fig.table["rho_v2"], x, y), fig.table["stress_x"], rtol=1e-3)
+
+
+def test_noise_free_zero_stress_gives_zero_alpha_not_nan():
+    # alpha_z = 0 exactly: the weights' floor must not underflow to 1 / 0.
+    runs, recs = _synthetic(2e5, 0.0, 0.9, 2000.0, [0.02, 0.5, 1.0])
+    fit = fit_plate(runs, recs, rho_c=2000.0)
+    assert fit["alpha_z"] == 0.0 and np.isfinite(fit["alpha_z_err"])
+
+
+def test_a_run_without_records_is_named():
+    runs, recs = _synthetic(2e5, 1e4, 0.9, 2000.0, [0.02, 0.5, 1.0])
+    with pytest.raises(drft.ParameterError, match="no rows for run_id 'p1'"):
+        fit_plate(runs, recs[recs["run_id"] != "p1"], rho_c=2000.0)
+    short = pd.concat([recs[recs["run_id"] != "p2"], recs[recs["run_id"] == "p2"].head(5)])
+    with pytest.raises(drft.ParameterError, match="records of run_id 'p2' = 4"):
+        fit_plate(runs, short, rho_c=2000.0)
