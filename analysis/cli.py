@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 from collections.abc import Sequence
@@ -66,11 +67,23 @@ def _build() -> argparse.ArgumentParser:
                    help="start 2 cm above the surface (release) or at first contact")
     _medium_args(s)
     s.add_argument("--out", type=Path, help="write the trajectory as CSV t,x,z,phi,u,w,omega (SI)")
+    s.add_argument("--dt", type=float, default=None,
+                   help="output time step [s] (default: 401 rows over the trajectory's own duration)")
+    s.add_argument("--plot", type=Path, default=None, help="draw the trajectory to this figure file (png, pdf, svg)")
     s.add_argument("--json", action="store_true", help="print one JSON object instead of text")
 
-    w = sub.add_parser("sweep", help="the paper's behaviour-map grid",
-                       description="13 speeds x 11 angles per gravity and cohesion (speeds Froude-scaled).")
+    w = sub.add_parser("sweep", help="a behaviour-map grid (default: the paper's)",
+                       description="Speeds x angles per gravity and cohesion (default: the paper's 13 Earth speeds, "
+                                   "Froude-scaled, x 11 angles); each trajectory stops once its outcome is certain.")
     w.add_argument("--gravity", nargs="+", default=["earth", "moon", "bennu"], help="gravities (names or m/s^2)")
+    wv = w.add_mutually_exclusive_group()
+    wv.add_argument("--speeds", nargs="+", type=float, default=None,
+                    help="Earth impact speeds [m/s], Froude-scaled to each gravity (default: 1.0 to 7.0 step 0.5)")
+    wv.add_argument("--froude", nargs="+", type=float, default=None, help="Froude numbers (the same at every gravity)")
+    w.add_argument("--angles", nargs="+", type=float, default=None,
+                   help="impact angles [deg] (default: 20 to 70 step 5)")
+    w.add_argument("--full", action="store_true",
+                   help="run every trajectory to rest, escape or t_max (x_final, t_end then mean the end)")
     w.add_argument("--cohesion", nargs="+", type=float, default=[0.0], help="cohesive tractions [Pa]")
     w.add_argument("--cohesion-scaling", default="none", choices=["none", "bond"],
                    help="use cohesions as given at every gravity (none) or as Earth values Bond-scaled (bond)")
@@ -118,7 +131,11 @@ def _simulate(args) -> int:
     medium = eqx.tree_at(lambda m: m.cohesion, medium, cohesion)
     drft.Medium.__check_init__(medium)
     traj = drft.simulate(gravity=g, speed=speed, angle_deg=args.angle, impactor=impactor, medium=medium,
-                         start=args.start)
+                         start=args.start, dt=args.dt)
+    if traj.status == "failed":
+        from .cli_more import FailedComputation
+
+        raise FailedComputation("the solution became non-finite (NaN); no outcome")
     if traj.outcome == "unresolved" and traj.status == "max_steps":
         print(f"drft: warning: the solver hit its step limit after {traj.n_steps} steps; outcome unresolved",
               file=sys.stderr)
@@ -126,19 +143,34 @@ def _simulate(args) -> int:
         from ._io import write_csv
 
         write_csv(args.out, trajectory_frame(traj), TRAJECTORY_UNITS)
+    if args.plot is not None:
+        from .cli_more import plot_trajectories
+
+        plot_trajectories([traj], [f"{traj.outcome}"], args.plot, title=(
+            f"{drft.gravity_name(g)}, Fr {drft.froude(speed, g, impactor.radius):.3g}, {args.angle:g} deg, "
+            f"c = {cohesion:.3g} Pa"))
+    obs = traj.observables
     info = {"gravity": g, "speed": speed, "froude": drft.froude(speed, g, impactor.radius), "angle_deg": args.angle,
-            "cohesion": cohesion, **summary(traj)}
+            "cohesion": cohesion, **summary(traj), "classifier": drft.CLASSIFIER_VERSION,
+            "t_contact": obs.t_contact, "x_contact": obs.x_contact, "t_deepest": obs.t_deepest,
+            "t_exit": obs.t_exit, "bottom_exit": obs.bottom_exit, "t_decided": obs.t_decided,
+            "n_flights": obs.n_flights, "rows": len(traj.t)}
+    info = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in info.items()}
     if args.json:
         print(json.dumps(info))
     else:
         print(f"outcome    {info['outcome']}  (terminal condition: {info['status']}, {info['n_steps']} steps)")
         print(f"impact     v = {speed:.6g} m/s (Fr {info['froude']:.4g}) at {args.angle:g} deg, g = {g:g} m/s^2, c = {cohesion:g} Pa")
         print(f"duration   {info['t_end']:.6g} s")
-        print(f"max depth  {info['max_depth'] * 1e3:.4g} mm (deepest point of the disc below the surface)")
+        print(f"max depth  {info['max_depth'] * 1e3:.4g} mm (deepest point of the disc below the surface, exact)")
+        if info["x_contact"] is not None:
+            print(f"contact    t = {obs.t_contact:.6g} s at x = {obs.x_contact:.6g} m (first contact, crater start)")
         print(f"final      x = {info['x_final']:.6g} m, z = {info['z_final']:.6g} m, phi = {info['phi_final']:.4g} rad")
         print(f"           u = {info['u_final']:.4g} m/s, w = {info['w_final']:.4g} m/s, omega = {info['omega_final']:.4g} rad/s")
         if args.out is not None:
-            print(f"trajectory written to {args.out}")
+            print(f"trajectory written to {args.out} ({len(traj.t)} rows)")
+        if args.plot is not None:
+            print(f"figure written to {args.plot}")
     return 0
 
 
@@ -147,8 +179,15 @@ def _sweep(args) -> int:
     from .tables import SWEEP_UNITS, run_sweep
 
     impactor, medium = _impactor_medium(args)
+    grid = {}
+    if args.speeds is not None:
+        grid["speeds_earth"] = args.speeds
+    if args.froude is not None:
+        grid["froudes"] = args.froude
+    if args.angles is not None:
+        grid["angles_deg"] = args.angles
     df = run_sweep(args.gravity, args.cohesion, cohesion_scaling=args.cohesion_scaling, impactor=impactor,
-                   medium=medium, progress=not args.no_progress)
+                   medium=medium, progress=not args.no_progress, stop_when_decided=not args.full, **grid)
     write_csv(args.out, df, SWEEP_UNITS)
     counts = df.groupby(["gravity", "cohesion"])["outcome"].value_counts().unstack(fill_value=0)
     print(counts.to_string())

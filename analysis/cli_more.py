@@ -8,7 +8,7 @@ import sys
 import time
 from pathlib import Path
 
-__all__ = ["FailedComputation", "HANDLERS", "add_commands"]
+__all__ = ["FailedComputation", "HANDLERS", "add_commands", "plot_trajectories"]
 
 
 class FailedComputation(RuntimeError):
@@ -45,13 +45,32 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     mp.add_argument("--from-csv", type=Path, default=None, help="plot this map table (sweep schema) instead")
     mp.add_argument("--out", type=Path, required=True, help="output folder")
     mp.add_argument("--format", default="png", choices=["png", "pdf", "svg"], help="figure format (default png)")
-    ct = sub.add_parser("contours", help="trajectory contours and depth / run-out maps",
-                        description="Trajectories at Fr 25.7, 40 deg, c = 0 and 1000 Pa (Bond-scaled) at three "
-                                    "gravities in scaled coordinates; contour maps of depth and run-out.")
+    ct = sub.add_parser("contours", help="trajectory contours (any trajectories) and depth / run-out maps",
+                        description="Without trajectory options: the paper's Figure matlab_implementation "
+                                    "(Fr 25.7, 40 deg, c = 0 and 1000 Pa Bond-scaled, three gravities, scaled "
+                                    "coordinates) and contour maps of depth and run-out. With --speeds/--froude "
+                                    "and --angles (and/or --csv): those trajectories, one panel.")
     ct.add_argument("--out", type=Path, required=True, help="output folder")
     ct.add_argument("--format", default="png", choices=["png", "pdf", "svg"], help="figure format (default png)")
-    ct.add_argument("--froude", type=float, default=25.7, help="Froude number (default 25.7)")
-    ct.add_argument("--angle", type=float, default=40.0, help="impact angle [deg] (default 40)")
+    ct.add_argument("--gravity", nargs="+", default=None, help="gravities (names or m/s^2; default earth)")
+    cv = ct.add_mutually_exclusive_group()
+    cv.add_argument("--speeds", nargs="+", type=float, default=None, help="impact speeds [m/s]")
+    cv.add_argument("--froude", nargs="+", type=float, default=None,
+                    help="Froude numbers (default figure: 25.7)")
+    ct.add_argument("--angle", "--angles", dest="angles", nargs="+", type=float, default=None,
+                    help="impact angles [deg] (default figure: 40)")
+    cc = ct.add_mutually_exclusive_group()
+    cc.add_argument("--cohesion", nargs="+", type=float, default=None, help="cohesive tractions [Pa] (default 0)")
+    cc.add_argument("--bond", nargs="+", type=float, default=None, help="Bond numbers rho g a / c (inf: none)")
+    ct.add_argument("--csv", nargs="+", type=Path, default=None,
+                    help="trajectory CSVs written by `drft simulate --out` to draw as well")
+    ct.add_argument("--si", action="store_true", help="axes in metres (default: scaled, x/a and z/a)")
+    ct.add_argument("--outline-every", type=float, default=2.0,
+                    help="time between disc outlines [sqrt(a/g)] (default 2)")
+    ct.add_argument("--start", default="release", choices=["release", "contact"], help="start of the trajectories")
+    from .cli import _medium_args
+
+    _medium_args(ct)
     rp = sub.add_parser("reproduce", help="the study: figures, tables and report.md",
                         description="Reproduce the paper's claims from the bundled DEM reference and fresh DRFT runs.")
     rp.add_argument("--quick", action="store_true", help="reduced maps, no calibration (a few minutes)")
@@ -142,6 +161,7 @@ def _dem(args) -> int:
         print(json.dumps(summary, default=str))
         return 0
     print(f"LAMMPS {summary['lammps_version']}, exported {summary['date']}, total wall {summary['wall_s_total']}")
+    print(f"outcomes by drft's classifier {summary.get('classifier')} (re-classified now from the trajectories)")
     print("impacts:")
     for i in summary["impacts"]:
         print(f"  {i['gravity']:>6} Bo {i['bond']:<9.3g} gamma_s {i['gamma_s']:<9.4g} J/m^2  loc {i['location']:.2f}"
@@ -218,20 +238,102 @@ def _map(args) -> int:
     return 0
 
 
+def plot_trajectories(trajs, labels, path: Path, *, csvs=(), si: bool = False, outline_every: float = 2.0,
+                      title: str | None = None):
+    """One figure of DRFT trajectories (and trajectory CSVs); returns the drawn table."""
+    import matplotlib.pyplot as plt
+
+    from ._io import save_figure
+    from .figures import trajectory_panel
+
+    curves = [{"t": tr.t, "x": tr.state[:, 0], "z": tr.state[:, 1], "phi": tr.state[:, 2], "radius": tr.radius,
+               "g": tr.g, "label": lab} for tr, lab in zip(trajs, labels, strict=True)]
+    curves += list(csvs)
+    fig, ax = plt.subplots(figsize=(9, 3.4))
+    table = trajectory_panel(ax, curves, si=si, outline_every=outline_every)
+    if title:
+        ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    save_figure(fig, Path(path), dpi=150)
+    plt.close(fig)
+    return table
+
+
+def _csv_curve(path: Path, g: float, radius: float) -> dict:
+    import pandas as pd
+
+    import drft
+
+    if not path.exists():
+        raise drft.ParameterError("csv", str(path), "an existing trajectory CSV (drft simulate --out)")
+    df = pd.read_csv(path)
+    need = ["t", "x", "z", "phi"]
+    if not set(need) <= set(df.columns) or len(df) == 0:
+        raise drft.ParameterError("csv", str(path), "a CSV with columns t,x,z,phi,u,w,omega")
+    return {"t": df["t"].to_numpy(), "x": df["x"].to_numpy(), "z": df["z"].to_numpy(), "phi": df["phi"].to_numpy(),
+            "radius": radius, "g": g, "label": path.name, "ls": "--"}
+
+
 def _contours(args) -> int:
+    import equinox as eqx
+
+    import drft
+
     from ._io import save_figure, write_csv
+    from .cli import _impactor_medium
     from .figures import depth_runout_maps, trajectory_contours
     from .tables import SWEEP_UNITS, run_sweep
 
-    fig = trajectory_contours(froude=args.froude, angle_deg=args.angle)
-    p1 = save_figure(fig, _figure_out(args, "trajectory_contours"), dpi=150)
-    write_csv(args.out / "trajectory_contours.csv", fig.table,
-              {"cohesion_earth": "Pa", "t_scaled": "sqrt(a/g)", "x_scaled": "a", "z_scaled": "a"})
-    df = run_sweep(["earth"], [0.0, 1000.0], progress=True)
-    fig2 = depth_runout_maps(df)
-    p2 = save_figure(fig2, _figure_out(args, "depth_runout"), dpi=150)
-    write_csv(args.out / "depth_runout.csv", df, SWEEP_UNITS)
-    print(f"figures {p1}, {p2}; tables in {args.out}")
+    own = any(v is not None for v in (args.speeds, args.csv, args.gravity, args.cohesion, args.bond)) or (
+        args.froude is not None and len(args.froude) > 1) or (args.angles is not None and len(args.angles) > 1)
+    if not own:
+        fig = trajectory_contours(froude=args.froude[0] if args.froude else 25.7,
+                                  angle_deg=args.angles[0] if args.angles else 40.0)
+        p1 = save_figure(fig, _figure_out(args, "trajectory_contours"), dpi=150)
+        write_csv(args.out / "trajectory_contours.csv", fig.table,
+                  {"cohesion_earth": "Pa", "t_scaled": "sqrt(a/g)", "x_scaled": "a", "z_scaled": "a"})
+        df = run_sweep(["earth"], [0.0, 1000.0], progress=True, stop_when_decided=False)
+        fig2 = depth_runout_maps(df)
+        p2 = save_figure(fig2, _figure_out(args, "depth_runout"), dpi=150)
+        write_csv(args.out / "depth_runout.csv", df, SWEEP_UNITS)
+        print(f"figures {p1}, {p2}; tables in {args.out}")
+        return 0
+    impactor, medium = _impactor_medium(args)
+    gravities = [drft.resolve_gravity(g) for g in (args.gravity or ["earth"])]
+    trajs, labels = [], []
+    if args.speeds is not None or args.froude is not None or args.angles is not None:
+        if args.angles is None:
+            raise drft.ParameterError("angles", None, "one or more impact angles [deg] with --speeds/--froude")
+        for g in gravities:
+            speeds = args.speeds if args.speeds is not None else [
+                drft.speed_from_froude(drft._errors.check_positive("froude", f), g, impactor.radius)
+                for f in (args.froude or [])]
+            if not speeds:
+                raise drft.ParameterError("speeds", None, "--speeds or --froude with --angles")
+            if args.bond is not None:
+                cohesions = []
+                for bo in args.bond:
+                    if not bo > 0:
+                        raise drft.ParameterError("bond", bo, "> 0 (inf for no cohesion)")
+                    cohesions.append(drft.traction_from_bond(bo, g, impactor.radius, impactor.density))
+            else:
+                cohesions = args.cohesion or [0.0]
+            for c in cohesions:
+                med = eqx.tree_at(lambda m: m.cohesion, medium, c)
+                drft.Medium.__check_init__(med)
+                for v in speeds:
+                    for ang in args.angles:
+                        tr = drft.simulate(gravity=g, speed=v, angle_deg=ang, impactor=impactor, medium=med,
+                                           start=args.start)
+                        trajs.append(tr)
+                        labels.append(f"{drft.gravity_name(g)} Fr {drft.froude(v, g, impactor.radius):.3g} "
+                                      f"{ang:g} deg c {c:.3g} Pa: {tr.outcome}")
+    csvs = [_csv_curve(p, gravities[0], impactor.radius) for p in (args.csv or [])]
+    path = _figure_out(args, "trajectories")
+    table = plot_trajectories(trajs, labels, path, csvs=csvs, si=args.si, outline_every=args.outline_every)
+    write_csv(args.out / "trajectories.csv", table, {"t_scaled": "sqrt(a/g)", "x_scaled": "a", "z_scaled": "a",
+                                                     "t": "s", "x": "m", "z": "m", "phi": "rad"})
+    print(f"figure {path}; table {args.out / 'trajectories.csv'} ({len(trajs) + len(csvs)} trajectories)")
     return 0
 
 

@@ -1,17 +1,21 @@
 """Figures: behaviour maps with separation lines, trajectory contours, depth and run-out maps.
 
-Every function takes `ax=None` (or `axes=None` for panel grids) and returns the figure.
-They accept DRFT sweeps and DEM maps alike: a table with `g`, `gravity`, `froude`,
-`angle_deg`, `gamma_s` or `cohesion`, `outcome` (the sweep schema).
+Computing and drawing are separate. Compute functions run simulations, sweeps or fits
+and return tables (`separation_fits`, `published_lines`, `trajectory_table`,
+`contour_trajectories`, `depth_runout_sweep`); figure functions only draw a table, take
+`ax=None` (or `axes=None` for panel grids) and return the figure. Nothing here selects a
+matplotlib backend: that is the application's choice (the `drft` command line draws
+without a display).
+
+Map figures accept DRFT sweeps and DEM maps alike: a table with `g`, `gravity`, `speed`,
+`froude`, `angle_deg`, `gamma_s` or `cohesion`, `outcome` (the sweep schema).
 """
 
 from __future__ import annotations
 
 import math
-
-import matplotlib
-
-matplotlib.use("Agg")  # figures are written to files; no display is assumed
+from collections.abc import Sequence
+from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -20,16 +24,59 @@ from matplotlib.colors import ListedColormap
 from matplotlib.patches import Circle, Patch
 
 import drft
+from drft._errors import check_range
 
-from .separation import fit_separation, published_coefficients, separation_angle
+from ._io import Column, Schema, read_table, validate_frame
+from .separation import fit_separation, published_coefficients, published_lines_on_grid, separation_angle
 from .separation import pi5 as pi5_of
+from .tables import SWEEP_SCHEMA, run_sweep
 
-__all__ = ["OUTCOME_COLOURS", "behaviour_maps", "trajectory_contours", "depth_runout_maps", "plate_fits"]
+__all__ = [
+    "OUTCOME_COLOURS",
+    "CONTOUR_FROUDE",
+    "CONTOUR_ANGLE",
+    "CONTOUR_COHESIONS_EARTH",
+    "CONTOUR_UNITS",
+    "TRAJECTORY_CSV",
+    "TRAJECTORY_TABLE_UNITS",
+    "separation_fits",
+    "published_lines",
+    "behaviour_maps",
+    "trajectory_table",
+    "read_trajectory_csv",
+    "trajectory_panel",
+    "contour_trajectories",
+    "trajectory_contours",
+    "depth_runout_sweep",
+    "depth_runout_maps",
+    "plate_fits",
+]
 
 #: The paper's colours: black full-stop, red roll-out, white ricochet; grey unresolved.
 OUTCOME_COLOURS = {"full-stop": "black", "roll-out": "red", "ricochet": "white", "unresolved": "0.6"}
 _ORDER = list(OUTCOME_COLOURS)
 _GRAVITY_ORDER = ["earth", "moon", "bennu"]
+
+#: The paper's Figure matlab_implementation: Froude number, angle [deg] and Earth cohesions [Pa].
+CONTOUR_FROUDE: float = 25.7
+CONTOUR_ANGLE: float = 40.0
+CONTOUR_COHESIONS_EARTH: tuple[float, ...] = (0.0, 1000.0)
+#: Units of `contour_trajectories`' table.
+CONTOUR_UNITS = {"froude": "-", "angle_deg": "deg", "cohesion_earth": "Pa", "gravity": "", "t_scaled": "sqrt(a/g)",
+                 "x_scaled": "a", "z_scaled": "a", "phi": "rad", "outcome": ""}
+#: Units of `trajectory_table`'s table.
+TRAJECTORY_TABLE_UNITS = {"label": "", "g": "m/s^2", "radius": "m", "t_scaled": "sqrt(a/g)", "x_scaled": "a",
+                          "z_scaled": "a", "t": "s", "x": "m", "z": "m", "phi": "rad"}
+#: A trajectory CSV (`drft simulate --out`): SI, the disc centre.
+TRAJECTORY_CSV = Schema("trajectory (drft simulate --out)", (
+    Column("t", unit="s", lo=0.0),
+    Column("x", unit="m"),
+    Column("z", unit="m"),
+    Column("phi", unit="rad"),
+    Column("u", unit="m/s", required=False),
+    Column("w", unit="m/s", required=False),
+    Column("omega", unit="rad/s", required=False),
+))
 
 
 def _panel_keys(df: pd.DataFrame, column: str) -> list:
@@ -62,29 +109,93 @@ def _map_panel(ax, m: pd.DataFrame) -> None:
                   edgecolors="0.8", linewidth=0.3)
 
 
+def _map_table(df, parameter: str, cohesion_column: str) -> pd.DataFrame:
+    """A behaviour-map table checked against the sweep schema (the columns a map needs)."""
+    names = [c.name for c in SWEEP_SCHEMA.columns]
+    need = [n for n in ("g", "gravity", "speed", "froude", "angle_deg", "outcome", cohesion_column) if n in names]
+    checked = validate_frame(df, SWEEP_SCHEMA.subset(need), parameter=parameter)
+    if cohesion_column not in checked.columns:
+        raise drft.ParameterError(parameter, f"no column {cohesion_column!r}",
+                                  f"a map table with the panel column {cohesion_column!r}")
+    return checked
+
+
+def separation_fits(df: pd.DataFrame, *, cohesion_column: str = "gamma_s") -> pd.DataFrame:
+    """Separation lines theta^2 = A - B / pi5^2 fitted to each map (`analysis.separation.fit_separation`).
+
+    Arguments:
+        df: map rows (sweep schema); one map per (gravity, `cohesion_column`) value.
+        cohesion_column: the column that tells the maps of one gravity apart.
+
+    Returns:
+        One row per map and line (`rc`, `ro`) that has enough boundary points: `gravity`,
+        `cohesion_column`, and `fit_separation`'s `line`, `A`, `B`, errors, `n_points`,
+        `rms`, `c_g`. Maps without enough boundary points have no row.
+
+    Raises:
+        drft.ParameterError: an empty table, or a missing column or bad cell.
+    """
+    df = _map_table(df, "df", cohesion_column)
+    rows = []
+    for grav in _panel_keys(df, "gravity"):
+        for coh in _panel_keys(df, cohesion_column):
+            m = df[(df["gravity"] == grav) & (df[cohesion_column] == coh)]
+            if m.empty:
+                continue
+            for line in ("rc", "ro"):
+                try:
+                    f = fit_separation(m, line)
+                except drft.ParameterError:  # too few boundary points: no line for this map
+                    continue
+                rows.append({"gravity": grav, cohesion_column: coh, **f})
+    return pd.DataFrame(rows, columns=["gravity", cohesion_column, "line", "A", "B", "A_err", "B_err", "n_points",
+                                       "rms", "c_g"])
+
+
+def published_lines(df: pd.DataFrame) -> pd.DataFrame:
+    """How much of each map's grid the paper's lines describe (`separation.published_lines_on_grid`).
+
+    Returns:
+        One row per (gravity, gamma_s) map: `g`, `gamma_s`, the coefficients, the pi5
+        range and the fractions of speeds where each line has a real angle.
+
+    Raises:
+        drft.ParameterError: an empty table, or a missing column or bad cell.
+    """
+    df = _map_table(df, "df", "gamma_s")
+    rows = [published_lines_on_grid(float(m["g"].iloc[0]), float(gs), m["speed"].unique(), m["angle_deg"].unique())
+            for (_, gs), m in df.groupby(["gravity", "gamma_s"])]
+    return pd.DataFrame(rows)
+
+
 def behaviour_maps(
     df: pd.DataFrame,
     *,
     cohesion_column: str = "gamma_s",
     published: bool = True,
-    fitted: bool = True,
+    fits: pd.DataFrame | None = None,
     axes=None,
 ):
     """Grid of behaviour maps over (Fr, angle): rows gravity (Earth top), columns cohesion.
 
+    Draws only: the fitted lines come from `fits` (`separation_fits(df)`), computed before.
+
     Arguments:
         df: map rows (sweep schema); DRFT sweeps and DEM maps alike.
         cohesion_column: column whose values make the panel columns (`gamma_s`, J/m^2, or
-            `cohesion`, Pa).
+            `cohesion`, Pa, or any label column).
         published: overlay the paper's lines (dashed green ricochet/roll-out, solid blue
             roll-out/full-stop), where they have a real angle.
-        fitted: overlay lines fitted to each panel (dotted), where the panel has enough
-            boundary points.
+        fits: fitted lines to overlay (dotted), rows as `separation_fits` returns; None: none.
         axes: an existing 2D array of axes, rows x columns.
 
     Returns:
-        The figure; `fig.fits` holds the fitted coefficients per panel (list of dicts).
+        The figure.
+
+    Raises:
+        drft.ParameterError: an empty table, or a missing column or bad cell.
     """
+    df = _map_table(df, "df", cohesion_column)
     rows = _panel_keys(df, "gravity")
     cols = _panel_keys(df, cohesion_column)
     own = axes is None
@@ -94,7 +205,6 @@ def behaviour_maps(
     else:
         axes = np.atleast_2d(axes)
         fig = axes[0, 0].figure
-    fits = []
     for i, grav in enumerate(rows):
         for j, coh in enumerate(cols):
             ax = axes[i, j]
@@ -112,15 +222,12 @@ def behaviour_maps(
                 p5 = pi5_of(speeds, g, gs)
                 ax.plot(fr_line, separation_angle(p5, c["A_rc"], c["B_rc"]), "g--", lw=1.5, label="published rc")
                 ax.plot(fr_line, separation_angle(p5, c["A_ro"], c["B_ro"]), "b-", lw=1.5, label="published ro")
-            if fitted:
-                for line, style in (("rc", "g:"), ("ro", "b:")):
-                    try:
-                        f = fit_separation(m, line)
-                    except drft.ParameterError:
-                        continue
-                    fits.append({"gravity": grav, cohesion_column: coh, **f})
+            if fits is not None and len(fits):
+                mine = fits[(fits["gravity"] == grav) & (fits[cohesion_column] == coh)]
+                for _, f in mine.iterrows():
+                    style = "g:" if f["line"] == "rc" else "b:"
                     ax.plot(fr_line, separation_angle(pi5_of(speeds, g, gs), f["A"], f["B"]), style, lw=2,
-                            label=f"fitted {line}")
+                            label=f"fitted {f['line']}")
             ax.set_ylim(m["angle_deg"].min() - 2.5, m["angle_deg"].max() + 2.5)
             ax.set_title(f"{grav}, {cohesion_column} = " + (f"{coh:.3g}" if isinstance(coh, (int, float)) else str(coh)),
                          fontsize=9)
@@ -133,60 +240,199 @@ def behaviour_maps(
     fig.legend(handles=handles, loc="upper center", ncol=len(handles), fontsize=8, frameon=False)
     if own:
         fig.tight_layout(rect=(0, 0, 1, 1 - 0.35 / fig.get_figheight()))
-    fig.fits = fits
     return fig
 
 
-def trajectory_contours(
-    froude: float = 25.7,
-    angle_deg: float = 40.0,
-    cohesions_earth: tuple[float, ...] = (0.0, 1000.0),
-    gravities: tuple[str, ...] = ("earth", "moon", "bennu"),
-    *,
-    outline_every: int = 40,
-    settings: drft.SolverSettings = drft.SolverSettings(n_save=2001),
-    axes=None,
-):
-    """The analogue of the paper's Figure matlab_implementation.
+def _disc(ax, x, z, phi, r, colour, ls):
+    ax.add_patch(Circle((x, z), r, fill=False, color=colour, ls=ls, lw=0.6, alpha=0.7))
+    # Orientation mark: the radius that pointed straight down at release.
+    ax.plot([x, x + r * math.sin(phi)], [z, z - r * math.cos(phi)], color=colour, lw=0.6, alpha=0.7)
 
-    Trajectories at `froude` and `angle_deg` for each cohesion (Earth value, Bond-scaled
-    to each gravity, c* = c g*/g_E), Earth / Moon / Bennu overlaid in scaled coordinates
-    (x/a, z/a), with the disc outline drawn every `outline_every` saved samples.
+
+def _scaled(label: str, t, x, z, phi, radius: float, g: float, **extra) -> pd.DataFrame:
+    tu = math.sqrt(radius / g)
+    x, z = np.asarray(x, dtype=float), np.asarray(z, dtype=float)
+    return pd.DataFrame({"label": label, "g": g, "radius": radius, "t_scaled": np.asarray(t, dtype=float) / tu,
+                         "x_scaled": x / radius, "z_scaled": z / radius, "t": t, "x": x, "z": z, "phi": phi, **extra})
+
+
+def trajectory_table(trajectories: Sequence[drft.Trajectory], labels: Sequence[str]) -> pd.DataFrame:
+    """DRFT trajectories as one table, SI and scaled (units `TRAJECTORY_TABLE_UNITS`).
+
+    Arguments:
+        trajectories: `drft.simulate` results.
+        labels: one label per trajectory (the legend entry).
 
     Returns:
-        The figure; `fig.table` is the DataFrame of the plotted trajectories.
+        Rows (label, g, radius, t_scaled, x_scaled, z_scaled, t, x, z, phi), trajectory
+        after trajectory.
     """
+    frames = [_scaled(lab, tr.t, tr.state[:, 0], tr.state[:, 1], tr.state[:, 2], tr.radius, tr.g)
+              for tr, lab in zip(trajectories, labels, strict=True)]
+    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=list(TRAJECTORY_TABLE_UNITS))
+
+
+def read_trajectory_csv(path, *, g: float, radius: float, parameter: str = "csv") -> pd.DataFrame:
+    """A trajectory CSV (`drft simulate --out`) in `trajectory_table`'s form, labelled by its file name.
+
+    Arguments:
+        path: the CSV (columns t, x, z, phi in SI; `TRAJECTORY_CSV`).
+        g: the gravity it ran at [m/s^2], and radius: the disc radius [m] (for the scaled columns).
+        parameter: the name given in errors (the command-line option).
+
+    Raises:
+        drft.ParameterError: a missing, empty, binary or malformed file, a missing column
+            or a bad cell (row and column named), or g, radius not > 0.
+    """
+    g = drft.resolve_gravity(g)
+    radius = drft._errors.check_positive("radius", radius, "m")
+    df = read_table(path, TRAJECTORY_CSV, parameter=parameter)
+    return _scaled(Path(path).name, df["t"].to_numpy(), df["x"], df["z"], df["phi"].to_numpy(), radius, g,
+                   ls="--")
+
+
+def trajectory_panel(table: pd.DataFrame, *, si: bool = False, outline_every: float = 2.0, title: str | None = None,
+                     ax=None):
+    """Draw trajectories on one axes: centre paths, disc outlines with an orientation mark.
+
+    Arguments:
+        table: rows as `trajectory_table` (or `read_trajectory_csv`) returns, one curve per
+            `label`; optional columns `colour`, `ls` (line style).
+        si: axes in metres (True) or in impactor radii (x/a, z/a).
+        outline_every: time between drawn outlines [sqrt(a/g)], >= 0 (scaled, so equal-Froude
+            curves get their outlines at equal scaled times; 0: only the last state); the
+            last state is drawn too.
+        title: the axes title.
+        ax: an existing axes.
+
+    Returns:
+        The figure.
+
+    Raises:
+        drft.ParameterError: outline_every not finite and >= 0.
+    """
+    outline_every = check_range("outline_every", outline_every, 0.0, math.inf, hi_open=True, unit="sqrt(a/g)")
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(9, 3.4))
+    else:
+        fig = ax.figure
+    for n, label in enumerate(dict.fromkeys(table["label"]) if len(table) else []):
+        c = table[table["label"] == label]
+        a = float(c["radius"].iloc[0])
+        unit = 1.0 if si else a
+        x, z = c["x"].to_numpy() / unit, c["z"].to_numpy() / unit
+        colour = c["colour"].iloc[0] if "colour" in c and isinstance(c["colour"].iloc[0], str) else f"C{n}"
+        ls = c["ls"].iloc[0] if "ls" in c and isinstance(c["ls"].iloc[0], str) else "-"
+        ax.plot(x, z, color=colour, ls=ls, lw=1.5, label=label)
+        tau, phi = c["t_scaled"].to_numpy(), c["phi"].to_numpy()
+        marks = np.arange(0.0, tau[-1], outline_every) if outline_every > 0 else np.array([])
+        for q in [*np.searchsorted(tau, marks), len(tau) - 1]:
+            q = min(int(q), len(tau) - 1)
+            _disc(ax, x[q], z[q], float(phi[q]), a / unit, colour, ls)
+    ax.axhline(0.0, color="0.5", lw=0.8)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x [m]" if si else "x / a")
+    ax.set_ylabel("z [m]" if si else "z / a")
+    if title:
+        ax.set_title(title, fontsize=9)
+    if len(table):
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
+def contour_trajectories(
+    froude: float = CONTOUR_FROUDE,
+    angle_deg: float = CONTOUR_ANGLE,
+    cohesions_earth: Sequence[float] = CONTOUR_COHESIONS_EARTH,
+    gravities: Sequence[str | float] = ("earth", "moon", "bennu"),
+    *,
+    settings: drft.SolverSettings = drft.SolverSettings(n_save=801),
+) -> pd.DataFrame:
+    """The trajectories of the paper's Figure matlab_implementation, in scaled coordinates.
+
+    One trajectory per Earth cohesion (Bond-scaled to each gravity, c* = c g*/g_E) and
+    gravity, at `froude` and `angle_deg`. Everything is checked before the first run.
+
+    Returns:
+        Rows (froude, angle_deg, cohesion_earth, gravity, t_scaled, x_scaled, z_scaled,
+        phi, outcome); units `CONTOUR_UNITS`.
+
+    Raises:
+        drft.ParameterError: froude not > 0, angle_deg outside (0, 90], a cohesion < 0, an
+            unknown gravity, no cohesions or no gravities.
+    """
+    gs = [drft.resolve_gravity(name) for name in gravities]
+    cohesions = [check_range("cohesion_earth", c, 0.0, math.inf, hi_open=True, unit="Pa") for c in cohesions_earth]
+    angle_deg = check_range("angle_deg", angle_deg, 0.0, 90.0, lo_open=True, unit="deg")
+    speeds = [drft.speed_from_froude(froude, g) for g in gs]  # checks froude
+    if not gs or not cohesions:
+        raise drft.ParameterError("gravities" if not gs else "cohesions_earth", [], "at least one value")
+    rows = []
+    for c_e in cohesions:
+        for name, g, v in zip(gravities, gs, speeds, strict=True):
+            tr = drft.simulate(gravity=g, speed=v, angle_deg=angle_deg,
+                               medium=drft.Medium(cohesion=c_e * g / drft.EARTH_GRAVITY), settings=settings)
+            a = tr.radius
+            rows.append(pd.DataFrame({"froude": float(froude), "angle_deg": angle_deg, "cohesion_earth": c_e,
+                                      "gravity": name if isinstance(name, str) else drft.gravity_name(g),
+                                      "t_scaled": tr.t / math.sqrt(a / g), "x_scaled": tr.state[:, 0] / a,
+                                      "z_scaled": tr.state[:, 1] / a, "phi": tr.state[:, 2], "outcome": tr.outcome}))
+    return pd.concat(rows, ignore_index=True)
+
+
+def trajectory_contours(table: pd.DataFrame, *, outline_every: int = 40, axes=None):
+    """The analogue of the paper's Figure matlab_implementation, drawn from `contour_trajectories`.
+
+    One panel per Earth cohesion; Earth / Moon / Bennu overlaid in scaled coordinates
+    (x/a, z/a), with the disc outline (and a mark of its orientation) drawn every
+    `outline_every` rows and at the end.
+
+    Returns:
+        The figure.
+    """
+    if not (isinstance(outline_every, int) and not isinstance(outline_every, bool) and outline_every >= 1):
+        raise drft.ParameterError("outline_every", outline_every, "an integer >= 1 (rows)")
+    cohesions = list(dict.fromkeys(table["cohesion_earth"]))
     if axes is None:
-        fig, axes = plt.subplots(len(cohesions_earth), 1, figsize=(8, 2.6 * len(cohesions_earth)), squeeze=False)
+        fig, axes = plt.subplots(len(cohesions), 1, figsize=(8, 2.6 * len(cohesions)), squeeze=False)
         axes = axes[:, 0]
     else:
         axes = np.atleast_1d(axes)
         fig = axes[0].figure
     styles = {"earth": ("k", "-"), "moon": ("g", "--"), "bennu": ("r", ":")}
-    rows = []
-    for ax, c_e in zip(axes, cohesions_earth, strict=True):
-        for name in gravities:
-            g = drft.resolve_gravity(name)
-            tr = drft.simulate(gravity=g, speed=drft.speed_from_froude(froude, g), angle_deg=angle_deg,
-                               medium=drft.Medium(cohesion=c_e * g / drft.EARTH_GRAVITY), settings=settings)
-            a = tr.radius
-            xs, zs = tr.state[:, 0] / a, tr.state[:, 1] / a
+    for ax, c_e in zip(axes, cohesions, strict=True):
+        sub = table[table["cohesion_earth"] == c_e]
+        for name in dict.fromkeys(sub["gravity"]):
+            tr = sub[sub["gravity"] == name]
+            xs, zs, phi = tr["x_scaled"].to_numpy(), tr["z_scaled"].to_numpy(), tr["phi"].to_numpy()
             colour, ls = styles.get(name, ("0.3", "-"))
-            ax.plot(xs, zs, color=colour, ls=ls, lw=1.5, label=f"{name} ({tr.outcome})")
-            for k in range(0, len(xs), outline_every):
-                ax.add_patch(Circle((xs[k], zs[k]), 1.0, fill=False, color=colour, ls=ls, lw=0.6, alpha=0.7))
-            tu = math.sqrt(a / g)
-            rows.append(pd.DataFrame({"cohesion_earth": c_e, "gravity": name, "t_scaled": tr.t / tu,
-                                      "x_scaled": xs, "z_scaled": zs, "outcome": tr.outcome}))
+            ax.plot(xs, zs, color=colour, ls=ls, lw=1.5, label=f"{name} ({tr['outcome'].iloc[0]})")
+            for k in [*range(0, len(xs), outline_every), len(xs) - 1]:
+                _disc(ax, xs[k], zs[k], float(phi[k]), 1.0, colour, ls)
         ax.axhline(0.0, color="0.5", lw=0.8)
         ax.set_aspect("equal", adjustable="datalim")
-        ax.set_title(f"Fr = {froude:g}, {angle_deg:g} deg, c = {c_e:g} Pa on Earth (Bond-scaled)", fontsize=9)
+        ax.set_title(f"Fr = {sub['froude'].iloc[0]:g}, {sub['angle_deg'].iloc[0]:g} deg, c = {c_e:g} Pa on Earth "
+                     "(Bond-scaled)", fontsize=9)
         ax.set_xlabel("x / a")
         ax.set_ylabel("z / a")
         ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.table = pd.concat(rows, ignore_index=True)
     return fig
+
+
+def depth_runout_sweep(gravities: Sequence[str | float] = ("earth",),
+                       cohesions: Sequence[float] = CONTOUR_COHESIONS_EARTH, **sweep_kw) -> pd.DataFrame:
+    """The sweep behind `depth_runout_maps`: the paper's grid run to the end (depth and run-out are final values).
+
+    Arguments:
+        gravities, cohesions [Pa]: as `drft.sweep`; **sweep_kw: more `analysis.tables.run_sweep`
+            arguments (`progress`, `speeds_earth`, ...).
+
+    Returns:
+        The sweep table (sweep schema).
+    """
+    return run_sweep(list(gravities), list(cohesions), stop_when_decided=False, **sweep_kw)
 
 
 def depth_runout_maps(df: pd.DataFrame, *, axes=None):
@@ -195,7 +441,12 @@ def depth_runout_maps(df: pd.DataFrame, *, axes=None):
     Arguments:
         df: sweep rows with `froude`, `angle_deg`, `max_depth` [m], `runout` [m]; one panel
             row per (gravity, cohesion) present.
+
+    Returns:
+        The figure.
     """
+    if len(df) == 0:
+        raise drft.ParameterError("df", "an empty table", "sweep rows with froude, angle_deg, max_depth, runout")
     a = drft.IMPACTOR_RADIUS
     keys = list(dict.fromkeys(zip(df["gravity"], df["cohesion"], strict=True)))
     if axes is None:

@@ -127,7 +127,9 @@ def reproduce(out: Path, *, quick: bool = False, fmt: str = "png", data_dir: Pat
     # 4. DEM against DRFT in the disagreement case.
     ref = dem.load_reference(data_dir or dem.DATA_DIR)
     d = compare.dem_impacts(ref)
-    md += ["", "## 4. DEM does not collapse; DRFT does (Fig. DEM_traj)", ""]
+    md += ["", "## 4. DEM does not collapse; DRFT does (Fig. DEM_traj)", "",
+           f"Every outcome in this report, DEM and DRFT alike, is from drft's classifier `{drft.CLASSIFIER_VERSION}` "
+           "(DEM runs re-classified from their bundled trajectories; DRFT from the continuous solution).", ""]
     if len(d):
         log("DEM against DRFT")
         m = compare.drft_counterparts(d)
@@ -135,7 +137,8 @@ def reproduce(out: Path, *, quick: bool = False, fmt: str = "png", data_dir: Pat
         save_figure(fig, out / f"dem_vs_drft.{fmt}", dpi=130)
         table = pd.DataFrame({"gravity": d["gravity"], "bond": d["bond"], "gamma_s": d["gamma_s"],
                               "location": d["location"], "dem_outcome": d["outcome"],
-                              "drft_outcome": m["outcome"].to_numpy(), "drft_cohesion_Pa": m["cohesion"].to_numpy()})
+                              "drft_outcome": m["outcome"].to_numpy(), "drft_cohesion_Pa": m["cohesion"].to_numpy(),
+                              "classifier": drft.CLASSIFIER_VERSION})
         write_csv(out / "dem_vs_drft_outcomes.csv", table, {"gamma_s": "J/m^2", "drft_cohesion_Pa": "Pa"})
         div = compare.divergence(d).merge(compare.divergence(m).drop(columns="gravities"), on=["location", "bond"],
                                           suffixes=("_dem", "_drft"))

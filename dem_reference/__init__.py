@@ -6,7 +6,18 @@ bundled tables live in `dem_reference/data/`; `drft dem reference` regenerates t
 """
 
 from ._engine import DemError, lammps_version, load_lammps, run_deck
-from ._maps import MAP_DIR, MAP_PLANS, MapPlan, export_map, run_map
+from ._graph import StageCall, make_client, run_dask, run_serial
+from ._maps import (
+    MAP_DIR,
+    MAP_PLANS,
+    PAPER_MAP_PLANS,
+    MapPlan,
+    export_map,
+    map_calls,
+    measured_cost,
+    plan_map,
+    run_map,
+)
 from ._params import (
     BedSpec,
     ImpactSpec,
@@ -34,7 +45,7 @@ from ._pipeline import (
     similar_material,
     surface_profile,
 )
-from ._reference import DATA_DIR, REFERENCE_PLAN, ReferencePlan, export_reference, run_reference
+from ._reference import DATA_DIR, REFERENCE_PLAN, ReferencePlan, export_reference, plan_tasks, run_reference
 from ._summary import SURFACE_CONTACT_HEIGHT, impact_outcome, load_reference, reference_summary
 
 __all__ = [
@@ -45,6 +56,8 @@ __all__ = [
     "MAP_DIR",
     "MAP_PLANS",
     "MapPlan",
+    "PAPER_MAP_PLANS",
+    "StageCall",
     "Numerics",
     "PlateSpec",
     "Protocol",
@@ -58,6 +71,13 @@ __all__ = [
     "cache_root",
     "change_gravity",
     "export_map",
+    "make_client",
+    "map_calls",
+    "measured_cost",
+    "plan_map",
+    "plan_tasks",
+    "run_dask",
+    "run_serial",
     "export_reference",
     "hertz_collision_time",
     "impact_outcome",

@@ -9,26 +9,30 @@ DRFT sweep does, so a DEM map and a DRFT map share their grid and table schema.
 from __future__ import annotations
 
 import json
+import math
 import tempfile
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from drft._errors import ParameterError
-from drft._presets import GRAVITY, froude_scaled_speed
+from drft._presets import GRAVITY, PAPER_GAMMA_S, froude_scaled_speed
+from drft._sweep import PAPER_ANGLES, PAPER_SPEEDS
 
 from ._engine import DemError
+from ._graph import StageCall, run_dask, run_serial
 from ._params import ImpactSpec, as_record
-from ._pipeline import Stage, StageMissing, cache_root, lookup_only, run_impact
+from ._pipeline import StageMissing, _read_stage_record, cache_root, impact_time_step, lookup_only, run_impact
 from ._reference import (
     COLUMN_UNITS,
     DATA_DIR,
     REFERENCE_PLAN,
     ReferencePlan,
-    _Runner,
+    _Graph,
     classifier_version,
     guard_bundled,
     impact_record,
@@ -36,7 +40,7 @@ from ._reference import (
     swap_folder,
 )
 
-__all__ = ["MapPlan", "MAP_PLANS", "run_map", "export_map", "MAP_DIR"]
+__all__ = ["MapPlan", "MAP_PLANS", "PAPER_MAP_PLANS", "run_map", "export_map", "map_calls", "plan_map", "measured_cost", "MAP_DIR"]
 
 MAP_DIR = DATA_DIR / "maps"
 
@@ -52,7 +56,10 @@ class MapPlan:
             gamma_s at the other gravities is scaled with g, as in the reference.
         speeds_earth: Earth impact speeds [m/s]; v* = v sqrt(g*/g_E) elsewhere (equal Fr).
         angles_deg: impact angles from the horizontal [deg].
-        location: release x as a fraction of the bed width [-].
+        gamma_s: gamma_s used as is at every gravity [J/m^2] (the paper's maps share their
+            beds' gamma_s between gravities); None: `bennu_gamma_s` Bond-scaled.
+        locations: release x of the disc, fractions of the bed width [-]; each cell of the
+            map is an impact at every location (the paper averages three).
         t_max: impact run length [sqrt(a/g)], the same at every gravity (None: the
             reference plan's).
         keep_every: bundle every n-th trajectory sample (the stage keeps them all).
@@ -63,7 +70,8 @@ class MapPlan:
     bennu_gamma_s: float = 0.0
     speeds_earth: tuple[float, ...] = (1.0, 2.0, 3.0, 4.5, 6.0)
     angles_deg: tuple[float, ...] = (20.0, 30.0, 40.0, 50.0, 60.0, 70.0)
-    location: float = 0.3
+    gamma_s: float | None = None
+    locations: tuple[float, ...] = (0.3,)
     t_max: float | None = None
     keep_every: int = 2
 
@@ -73,15 +81,28 @@ class MapPlan:
                 raise ParameterError("gravities", name, f"names from {sorted(GRAVITY)}")
         if not self.speeds_earth or not self.angles_deg:
             raise ParameterError("speeds_earth/angles_deg", "empty", "at least one speed and one angle")
+        if not self.locations or not all(0 < x < 1 for x in self.locations):
+            raise ParameterError("locations", self.locations, "one or more fractions of the bed width in (0, 1)")
+        if self.gamma_s is not None and not self.gamma_s >= 0:
+            raise ParameterError("gamma_s", self.gamma_s, ">= 0 J/m^2, or None")
         if self.keep_every < 1:
             raise ParameterError("keep_every", self.keep_every, "an integer >= 1")
 
-    def cases(self) -> Iterator[tuple[str, float, float]]:
-        """(gravity, Earth speed [m/s], angle [deg]) in computing order: gravity, angle, speed."""
-        for gravity in self.gravities:
-            for angle in self.angles_deg:
-                for v in self.speeds_earth:
-                    yield gravity, v, angle
+    def cases(self) -> Iterator[tuple[str, float, float, float]]:
+        """(gravity, Earth speed [m/s], angle [deg], location [-]) in computing order:
+        location, gravity, angle, speed (a first pass over the map at one location is
+        useful before the others)."""
+        for loc in self.locations:
+            for gravity in self.gravities:
+                for angle in self.angles_deg:
+                    for v in self.speeds_earth:
+                        yield gravity, v, angle, loc
+
+    def gamma_at(self, gravity: str) -> float:
+        """gamma_s of the map's bed at `gravity` [J/m^2]."""
+        if self.gamma_s is not None:
+            return self.gamma_s
+        return self.reference.gamma_s(gravity, self.bennu_gamma_s)
 
 
 #: The bundled maps: cohesionless at Earth and Moon on a 5 x 6 grid, then a cheaper 3 x 3
@@ -94,42 +115,56 @@ MAP_PLANS: tuple[MapPlan, ...] = (
 )
 
 
-def _impact_task(plan: MapPlan, r: _Runner, gravity: str, v_earth: float, angle: float) -> Callable[[], Stage]:
-    def go() -> Stage:
-        g = GRAVITY[gravity]
-        spec = ImpactSpec(speed=froude_scaled_speed(v_earth, g), angle_deg=angle, location=plan.location,
-                          t_max=plan.reference.t_max if plan.t_max is None else plan.t_max)
-        bed = r.bed(gravity, plan.reference.gamma_s(gravity, plan.bennu_gamma_s))
-        return run_impact(bed, plan.reference.bed, plan.reference.numerics, spec, root=r.root, progress=r.progress)
-    return go
+def _impact_call(plan: MapPlan, r: _Graph, gravity: str, v_earth: float, angle: float, loc: float) -> StageCall:
+    g = GRAVITY[gravity]
+    spec = ImpactSpec(speed=froude_scaled_speed(v_earth, g), angle_deg=angle, location=loc,
+                      t_max=plan.reference.t_max if plan.t_max is None else plan.t_max)
+    bed = r.bed(gravity, plan.gamma_at(gravity))
+    return StageCall(run_impact, bed, (plan.reference.bed, plan.reference.numerics, spec))
 
 
-def _all_cases(plans: Sequence[MapPlan]) -> list[tuple[MapPlan, str, float, float]]:
+def _label(plan: MapPlan, gravity: str, v: float, angle: float, loc: float) -> str:
+    return (f"map {gravity} gamma_s {plan.gamma_at(gravity):g} v_earth {v:g} m/s angle {angle:g} deg "
+            f"loc {loc:g}")
+
+
+def map_calls(plans: Sequence[MapPlan] = MAP_PLANS) -> list[tuple[str, StageCall]]:
+    """Every impact of the maps as a labelled `StageCall` (beds shared between plans)."""
+    graphs: dict[int, _Graph] = {}
+    out = []
+    for plan, gravity, v, angle, loc in _all_cases(plans):
+        r = graphs.setdefault(id(plan.reference), _Graph(plan.reference))
+        out.append((_label(plan, gravity, v, angle, loc), _impact_call(plan, r, gravity, v, angle, loc)))
+    return out
+
+
+def _all_cases(plans: Sequence[MapPlan]) -> list[tuple[MapPlan, str, float, float, float]]:
     return [(p, *case) for p in plans for case in p.cases()]
 
 
 def run_map(plans: Sequence[MapPlan] = MAP_PLANS, *, root: Path | None = None,
             progress: Callable[[str, int, int], None] | None = None,
-            log: Callable[[str], None] = print) -> list[str]:
+            log: Callable[[str], None] = print, client=None) -> list[str]:
     """Compute every impact of the maps not yet in the cache; return the failures.
 
     Resumable: finished impacts (and beds) are found by their hashes. A failed impact is
-    listed, not turned into an outcome.
+    listed, not turned into an outcome. With a Dask `client` (`make_client`) the impacts
+    and their beds run as Dask tasks with their dependencies.
     """
-    runners: dict[int, _Runner] = {}
+    calls = map_calls(plans)
+    if client is not None:
+        return run_dask(calls, client, root=root, log=log)[1]
+    memo: dict = {}
     failures = []
-    cases = _all_cases(plans)
-    for i, (plan, gravity, v, angle) in enumerate(cases, 1):
-        r = runners.setdefault(id(plan.reference), _Runner(plan.reference, root, progress))
-        label = f"map {gravity} bennu-gamma {plan.bennu_gamma_s:g} v_earth {v:g} m/s angle {angle:g} deg"
+    for i, (label, call) in enumerate(calls, 1):
         t0 = time.time()
         try:
-            st = _impact_task(plan, r, gravity, v, angle)()
+            st = run_serial(call, memo, root, progress)
         except DemError as exc:
             failures.append(f"{label}: {exc}")
             log(f"FAILED {label}: {exc}")
             continue
-        log(f"[{i}/{len(cases)}] done {label} [{st.key}] in {time.time() - t0:.0f} s")
+        log(f"[{i}/{len(calls)}] done {label} [{st.key}] in {time.time() - t0:.0f} s")
     return failures
 
 
@@ -143,15 +178,13 @@ def export_map(plans: Sequence[MapPlan] = MAP_PLANS, *, root: Path | None = None
             empty cache) and `replace` is False: exporting would lose them.
     """
     root = Path(root) if root is not None else cache_root()
-    runners: dict[int, _Runner] = {}
     runs, traj, missing, walls = [], [], [], {}
+    memo: dict = {}
     with lookup_only():
-        for plan, gravity, v, angle in _all_cases(plans):
-            r = runners.setdefault(id(plan.reference), _Runner(plan.reference, root, None))
+        for (plan, _, v, _, _), (label, call) in zip(_all_cases(plans), map_calls(plans), strict=True):
             try:
-                st = _impact_task(plan, r, gravity, v, angle)()
+                st = run_serial(call, memo, root)
             except (StageMissing, DemError) as exc:  # DemError: refused before any run (bed not at rest)
-                label = f"{gravity} bennu-gamma {plan.bennu_gamma_s:g} v_earth {v:g} angle {angle:g}"
                 missing.append(label if isinstance(exc, StageMissing) else f"{label} ({exc})")
                 continue
             row = {**impact_record(st), "speed_earth": v}
@@ -173,6 +206,72 @@ def export_map(plans: Sequence[MapPlan] = MAP_PLANS, *, root: Path | None = None
         "missing": missing, "units": "SI: m, s; trajectories every keep_every-th sample of the stage",
         "classifier": classifier_version(), "columns": COLUMN_UNITS,
     }
-    (tmp / "provenance.json").write_text(json.dumps(provenance, indent=2, default=str))
+    (tmp / "provenance.json").write_text(json.dumps(as_record(provenance), indent=2, default=str, allow_nan=False))
     swap_folder(tmp, out)
     return provenance
+
+
+#: The paper's behaviour maps (Fig. behavemap): 3 gravities x 4 gamma_s (the same at every
+#: gravity) x 13 Froude-scaled speeds x 11 angles, each cell at three impact locations:
+#: 5,148 impacts.
+PAPER_MAP_PLANS: tuple[MapPlan, ...] = tuple(
+    MapPlan(gravities=("earth", "moon", "bennu"), gamma_s=gs, speeds_earth=PAPER_SPEEDS, angles_deg=PAPER_ANGLES,
+            locations=(0.3, 0.55, 0.8))
+    for gs in PAPER_GAMMA_S
+)
+
+#: Core-seconds per grain per step when the cache holds no measured impact (notes section
+#: 5: about 3e6 particle-steps per second on one core).
+DEFAULT_GRAIN_STEP_COST = 1.0 / 3e6
+
+
+def measured_cost(root: Path | None = None) -> tuple[float, float, int]:
+    """The cost model fitted to the impacts in the cache: core-seconds per grain-step
+    (wall_s x ranks / (steps run x grains), median) and the median fraction of its planned
+    steps an impact runs before its rest or escape event; with the number of stages used.
+    Falls back to `DEFAULT_GRAIN_STEP_COST` and 1.0 when none has been measured."""
+    root = Path(root) if root is not None else cache_root()
+    costs, fractions = [], []
+    for done in root.glob("impact-*/stage.json"):
+        info = _read_stage_record(done)
+        if not info or not info.get("steps_run") or not info.get("steps"):
+            continue
+        n = info["bed"]["n_grains"] + 1
+        costs.append(info["wall_s"] * info.get("ranks", 1) / (info["steps_run"] * n))
+        fractions.append(min(1.0, info["steps_run"] / info["steps"]))
+    if not costs:
+        return DEFAULT_GRAIN_STEP_COST, 1.0, 0
+    return float(np.median(costs)), float(np.median(fractions)), len(costs)
+
+
+def plan_map(plans: Sequence[MapPlan] = PAPER_MAP_PLANS, *, root: Path | None = None) -> pd.DataFrame:
+    """What computing `plans` would take: per gravity and gamma_s, the impacts, how many the
+    cache already holds, and the predicted core-hours of the rest from `measured_cost`
+    (steps t_max sqrt(a/g) / dt of each impact at its own time step, times grains).
+
+    Columns: `gravity`, `gamma_s` [J/m^2], `impacts`, `cached`, `steps_per_impact` (median
+    planned), `core_hours` (to compute what is missing), `cost_model_stages` (how many
+    measured impacts the cost model rests on).
+    """
+    cost, fraction, n_measured = measured_cost(root)
+    rows: dict[tuple[str, float], dict] = {}
+    memo: dict = {}
+    for (plan, gravity, *_), (_, call) in zip(_all_cases(plans), map_calls(plans), strict=True):
+        key = (gravity, plan.gamma_at(gravity))
+        row = rows.setdefault(key, {"gravity": gravity, "gamma_s": key[1], "impacts": 0, "cached": 0, "steps": [],
+                                    "core_seconds": 0.0})
+        row["impacts"] += 1
+        bed, numerics, spec = call.args
+        g = GRAVITY[gravity]
+        steps = math.ceil(spec.t_max * math.sqrt(spec.radius / g) / impact_time_step(bed, numerics, spec, g, key[1]))
+        row["steps"].append(steps)
+        try:
+            with lookup_only():
+                run_serial(call, memo, root)
+            row["cached"] += 1
+        except (StageMissing, DemError):
+            row["core_seconds"] += steps * fraction * (bed.n_grains + 1) * cost
+    out = [{"gravity": r["gravity"], "gamma_s": r["gamma_s"], "impacts": r["impacts"], "cached": r["cached"],
+            "steps_per_impact": int(np.median(r["steps"])), "core_hours": r["core_seconds"] / 3600,
+            "cost_model_stages": n_measured} for r in rows.values()]
+    return pd.DataFrame(out)

@@ -27,7 +27,7 @@ import numpy as np
 import pandas as pd
 
 from . import _decks as D
-from ._engine import DemError, run_deck
+from ._engine import DemError, _last_step, run_deck
 from ._params import (
     BedSpec,
     ImpactSpec,
@@ -169,9 +169,11 @@ def _stage(
         shutil.rmtree(failed, ignore_errors=True)
         tmp.rename(failed)
         raise
-    info = {**record, "kind": kind, "key": key, "wall_s": time.time() - t0, "steps": total, **results}
+    steps_run = _last_step(tmp / "in.log")
+    info = {**record, "kind": kind, "key": key, "wall_s": time.time() - t0, "steps": total,
+            "steps_run": steps_run, "ranks": numerics.ranks, **results}
     info["date"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
-    (tmp / "stage.json").write_text(json.dumps(info, indent=2, default=str))
+    (tmp / "stage.json").write_text(json.dumps(as_record(info), indent=2, default=str, allow_nan=False))
     try:
         tmp.rename(final)  # atomic; fails if a concurrent run finished the same stage first
     except OSError:
@@ -662,6 +664,21 @@ def bed_at_rest(parent: Stage) -> None:
         )
 
 
+def release_velocity(spec: ImpactSpec, g: float) -> tuple[float, float]:
+    """The disc's velocity (u, w) [m/s] at release, `spec.release_gap` above the surface:
+    (v cos theta, -v sin theta) after the free fall from `spec.drop_height`."""
+    theta = math.radians(spec.angle_deg)
+    w_top = -spec.speed * math.sin(theta)
+    fall = spec.drop_height - spec.release_gap
+    return spec.speed * math.cos(theta), -math.sqrt(w_top**2 + 2 * g * fall)
+
+
+def impact_time_step(bed: BedSpec, numerics: Numerics, spec: ImpactSpec, g: float, gamma_s: float) -> float:
+    """The time step of an impact [s] (`time_step` at the disc's largest speed)."""
+    u0, w0 = release_velocity(spec, g)
+    return time_step(bed, numerics, max(spec.speed, abs(w0)), gamma_s, g)
+
+
 def run_impact(
     parent: Stage,
     bed: BedSpec,
@@ -698,18 +715,13 @@ def run_impact(
     bed_at_rest(parent)
     disc_ke = 0.5 * bed.disc_mass(a) * spec.speed**2
     bed_ke = parent.info["ke_per_grain"] * parent.info["n_grains"]
-    theta = math.radians(spec.angle_deg)
-    u0 = spec.speed * math.cos(theta)
-    w_top = -spec.speed * math.sin(theta)
-    fall = spec.drop_height - spec.release_gap
-    w0 = -math.sqrt(w_top**2 + 2 * g * fall)
+    u0, w0 = release_velocity(spec, g)
     grains = _bed_grains(parent)
     x0 = spec.location * bed.width
     surface = local_surface(grains, bed.width, x0 + 2 * a, 3 * a, 2 * bed.r_max)
     y0 = _clear_release_height(grains, bed.width, x0, surface + a + spec.release_gap, a, spec.release_gap)
     t_unit = math.sqrt(a / g)
-    v_ref = max(spec.speed, abs(w0))
-    dt = time_step(bed, numerics, v_ref, gamma_s, g)
+    dt = impact_time_step(bed, numerics, spec, g, gamma_s)
     every = D.steps(spec.output_interval * t_unit, dt)
     total = D.steps(spec.t_max * t_unit, dt)
     n_disc = int(grains["id"].max()) + 1

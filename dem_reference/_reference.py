@@ -36,6 +36,7 @@ from drft._presets import (
 )
 
 from ._engine import DemError, lammps_version
+from ._graph import StageCall, run_dask, run_serial
 from ._params import (
     BedSpec,
     ImpactSpec,
@@ -61,7 +62,7 @@ from ._pipeline import (
     similar_material,
 )
 
-__all__ = ["ReferencePlan", "REFERENCE_PLAN", "run_reference", "export_reference", "DATA_DIR"]
+__all__ = ["ReferencePlan", "REFERENCE_PLAN", "plan_tasks", "run_reference", "export_reference", "DATA_DIR"]
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
 
@@ -133,84 +134,80 @@ REFERENCE_PLAN = ReferencePlan()
 Progress = Callable[[str, int, int], None]
 
 
-class _Runner:
-    """Finds or computes the beds of a plan, once each (keyed by gravity, gamma_s, L)."""
+class _Graph:
+    """Builds the `StageCall`s of a plan's beds, once each (keyed by gravity, gamma_s, L)."""
 
-    def __init__(self, plan: ReferencePlan, root: Path | None, progress: Progress | None):
-        self.plan, self.root, self.progress = plan, root, progress
-        self._beds: dict[tuple, Stage] = {}
+    def __init__(self, plan: ReferencePlan):
+        self.plan = plan
+        self._beds: dict[tuple, StageCall] = {}
 
     def spec(self, length: float | None = None) -> BedSpec:
         return self.plan.bed if length is None else replace(self.plan.bed, length=length)
 
-    def base(self, gravity: str, length: float | None = None) -> Stage:
+    def base(self, gravity: str, length: float | None = None) -> StageCall:
         key = (gravity, 0.0, length)
         if key not in self._beds:
-            p, kw = self.plan, {"root": self.root, "progress": self.progress}
-            bed = self.spec(length)
+            p, bed = self.plan, self.spec(length)
             if gravity == "earth":
-                st = settle_bed(bed, p.numerics, g=GRAVITY["earth"], **kw)
+                call = StageCall(settle_bed, None, (bed, p.numerics), {"g": GRAVITY["earth"]})
             else:
-                st = change_gravity(self.base("earth", length), bed, p.numerics, g=GRAVITY[gravity], **kw)
-            self._beds[key] = st
+                call = StageCall(change_gravity, self.base("earth", length), (bed, p.numerics),
+                                 {"g": GRAVITY[gravity]})
+            self._beds[key] = call
         return self._beds[key]
 
-    def bed(self, gravity: str, gamma_s: float, length: float | None = None) -> Stage:
+    def bed(self, gravity: str, gamma_s: float, length: float | None = None) -> StageCall:
+        if gamma_s == 0:
+            return self.base(gravity, length)
         key = (gravity, gamma_s, length)
         if key not in self._beds:
-            self._beds[key] = add_cohesion(
-                self.base(gravity, length), self.spec(length), self.plan.numerics, gamma_s=gamma_s,
-                root=self.root, progress=self.progress,
-            )
+            self._beds[key] = StageCall(add_cohesion, self.base(gravity, length),
+                                        (self.spec(length), self.plan.numerics), {"gamma_s": gamma_s})
         return self._beds[key]
 
-    def similar(self, gravity: str, bennu_gamma: float) -> tuple[Stage, BedSpec]:
+    def similar(self, gravity: str, bennu_gamma: float) -> tuple[StageCall, BedSpec]:
         """The null control's bed at `gravity`: the Earth bed mapped by similarity."""
         g_e, g = GRAVITY["earth"], GRAVITY[gravity]
-        earth = self.bed("earth", self.plan.gamma_s("earth", bennu_gamma))
         spec = replace(self.plan.bed, material=similar_material(self.plan.bed.material, g_e, g))
         key = ("similar", gravity, bennu_gamma)
         if key not in self._beds:
-            self._beds[key] = similar_bed(earth, spec, self.plan.numerics, g=g, root=self.root,
-                                          progress=self.progress)
+            earth = self.bed("earth", self.plan.gamma_s("earth", bennu_gamma))
+            self._beds[key] = StageCall(similar_bed, earth, (spec, self.plan.numerics), {"g": g})
         return self._beds[key], spec
 
+    def impact(self, gravity: str, bennu_gamma: float, loc: float, length: float | None = None,
+               **extra) -> StageCall:
+        p = self.plan
+        spec = ImpactSpec(speed=speed_from_froude(p.froude, GRAVITY[gravity]), angle_deg=p.angle_deg,
+                          location=loc, t_max=p.t_max, **extra)
+        return StageCall(run_impact, self.bed(gravity, p.gamma_s(gravity, bennu_gamma), length),
+                         (self.spec(length), p.numerics, spec))
+
+
+#: Stage kinds that are beds (exported to beds.csv).
+BED_KINDS = ("settle", "gravity", "cohesion", "similar")
 
 #: Kinds of impact in the reference: the paper's contact law, the similarity-preserving
 #: null control, the cohesionless-impactor control, and the paper's law at another L.
 ARMS = ("paper", "null-control", "impactor-cohesionless", "length")
 
 
-def _tasks(plan: ReferencePlan, r: _Runner) -> Iterator[tuple[str, Callable[[], Stage]]]:
+def _tasks(plan: ReferencePlan, r: _Graph) -> Iterator[tuple[str, StageCall]]:
+    """The plan's stages in computing order, each with its label."""
     cases = (0.0, *plan.bennu_gamma_s)
-    kw = {"root": r.root, "progress": r.progress}
+    impact = r.impact
 
-    def spec_at(gravity: str, loc: float, **extra) -> ImpactSpec:
-        return ImpactSpec(speed=speed_from_froude(plan.froude, GRAVITY[gravity]), angle_deg=plan.angle_deg,
-                          location=loc, t_max=plan.t_max, **extra)
+    def control(gravity: str, bennu_gamma: float, loc: float) -> StageCall:
+        bed, spec = r.similar(gravity, bennu_gamma)
+        imp = ImpactSpec(speed=speed_from_froude(plan.froude, GRAVITY[gravity]), angle_deg=plan.angle_deg,
+                         location=loc, t_max=plan.t_max)
+        return StageCall(run_impact, bed, (spec, plan.numerics, imp), {"keep_history": False})
 
-    def impact(gravity: str, bennu_gamma: float, loc: float, length: float | None = None,
-               **extra) -> Callable[[], Stage]:
-        def go() -> Stage:
-            bed = r.bed(gravity, plan.gamma_s(gravity, bennu_gamma), length)
-            return run_impact(bed, r.spec(length), plan.numerics, spec_at(gravity, loc, **extra), **kw)
-        return go
+    def tensile(gravity: str, gs: float) -> StageCall:
+        return StageCall(run_tensile, r.bed(gravity, gs), (plan.bed, plan.numerics, TensileSpec()))
 
-    def control(gravity: str, bennu_gamma: float, loc: float) -> Callable[[], Stage]:
-        def go() -> Stage:
-            bed, spec = r.similar(gravity, bennu_gamma)
-            return run_impact(bed, spec, plan.numerics, spec_at(gravity, loc), keep_history=False, **kw)
-        return go
-
-    def tensile(gravity: str, gs: float) -> Callable[[], Stage]:
-        def go() -> Stage:
-            return run_tensile(r.bed(gravity, gs), plan.bed, plan.numerics, TensileSpec(), **kw)
-        return go
-
-    def plate(gravity: str, gs: float, v: float, dist: float) -> Callable[[], Stage]:
-        def go() -> Stage:
-            return run_plate(r.bed(gravity, gs), plan.bed, plan.numerics, PlateSpec(speed=v, distance=dist), **kw)
-        return go
+    def plate(gravity: str, gs: float, v: float, dist: float) -> StageCall:
+        return StageCall(run_plate, r.bed(gravity, gs), (plan.bed, plan.numerics, PlateSpec(speed=v, distance=dist)))
 
     # Cheap and decisive first: the null control (every member costs like an Earth run) and
     # the Earth and Moon disagreement case; then the costlier Bond-matched Earth beds, the
@@ -218,7 +215,7 @@ def _tasks(plan: ReferencePlan, r: _Runner) -> Iterator[tuple[str, Callable[[], 
     loc0 = plan.locations[0]
     first, *rest_gammas = plan.bennu_gamma_s
     lengths = [plan.length_value(x) for x in plan.lengths]
-    yield "bed earth", lambda: r.base("earth")
+    yield "bed earth", r.base("earth")
     for gravity in plan.control_gravities:
         yield f"control {gravity} bennu-gamma 0.0 loc {loc0}", control(gravity, 0.0, loc0)
     for gravity in ("earth", "moon"):
@@ -261,6 +258,16 @@ def _tasks(plan: ReferencePlan, r: _Runner) -> Iterator[tuple[str, Callable[[], 
                 yield f"impact {gravity} bennu-gamma {gb} loc {loc}", impact(gravity, gb, loc)
 
 
+def plan_tasks(plan: ReferencePlan = REFERENCE_PLAN, only: tuple[str, ...] | None = None
+               ) -> list[tuple[str, StageCall]]:
+    """The plan's labelled `StageCall`s in computing order (`only`: labels starting with
+    one of these prefixes)."""
+    calls = list(_tasks(plan, _Graph(plan)))
+    if only:
+        calls = [(label, call) for label, call in calls if label.startswith(tuple(only))]
+    return calls
+
+
 def run_reference(
     plan: ReferencePlan = REFERENCE_PLAN,
     *,
@@ -268,17 +275,25 @@ def run_reference(
     progress: Progress | None = None,
     log: Callable[[str], None] = print,
     keep_going: bool = True,
+    client=None,
+    only: tuple[str, ...] | None = None,
 ) -> list[str]:
     """Compute every stage of `plan` that is not in the cache; return the failures.
 
-    Resumable: completed stages are found by their hashes and skipped.
+    Resumable: completed stages are found by their hashes and skipped. With a Dask
+    `client` (`make_client`), the stages run as Dask tasks with their dependencies.
+    `only`: just the tasks whose label starts with one of these prefixes (e.g.
+    `("control",)` for the null control, `("impact earth",)`), with the beds they need.
     """
-    r = _Runner(plan, root, progress)
+    calls = plan_tasks(plan, only)
+    if client is not None:
+        return run_dask(calls, client, root=root, log=log)[1]
+    memo: dict = {}
     failures = []
-    for label, task in _tasks(plan, r):
+    for label, call in calls:
         t0 = time.time()
         try:
-            st = task()
+            st = run_serial(call, memo, root, progress)
         except DemError as exc:
             failures.append(f"{label}: {exc}")
             log(f"FAILED {label}: {exc}")
@@ -310,12 +325,12 @@ def export_reference(
     root = Path(root) if root is not None else cache_root()
     stages: list[Stage] = []
     missing: list[str] = []
-    r = _Runner(plan, root, None)
     arms: dict[str, str] = {}
+    memo: dict = {}
     with lookup_only():
-        for label, task in _tasks(plan, r):
+        for label, call in _tasks(plan, _Graph(plan)):
             try:
-                st = task()
+                st = run_serial(call, memo, root)
                 stages.append(st)
                 arms[st.key] = arm_of(label)
             except StageMissing:
@@ -331,9 +346,7 @@ def export_reference(
     (tmp / "decks").mkdir()
     if (out / "maps").is_dir():  # the DEM maps are exported on their own (`export_map`): keep them
         shutil.copytree(out / "maps", tmp / "maps")
-    beds = {}
-    for st in list(r._beds.values()):
-        beds[st.key] = st
+    beds = {st.key: st for st in memo.values() if isinstance(st, Stage) and st.kind in BED_KINDS}
     bed_rows = []
     for st in beds.values():
         i = st.info
@@ -405,7 +418,7 @@ def export_reference(
         "classifier": classifier_version(),
         "columns": COLUMN_UNITS,
     }
-    (tmp / "provenance.json").write_text(json.dumps(provenance, indent=2, default=str))
+    (tmp / "provenance.json").write_text(json.dumps(as_record(provenance), indent=2, default=str, allow_nan=False))
     swap_folder(tmp, out)
     return provenance
 

@@ -1,42 +1,118 @@
-"""Reading the bundled reference, and the outcome of each DEM impact by drft's classifier."""
+"""Reading the bundled reference, and the outcome of each DEM impact by drft's classifier.
+
+The DEM's Bond number Bo = rho g a^2 / gamma_s is the column `bond_dem` of the run tables
+(`impact_runs`, `beds`, the maps' `map_runs`): exports write it empty when gamma_s = 0,
+meaning infinity; older exports call it `bond` (with `inf`). `load_reference` reads either
+and gives `bond_dem` as a float column, inf where cohesionless.
+"""
 
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from drft._outcome import OutcomeThresholds, classify
+from drft._errors import ParameterError
+from drft._outcome import CLASSIFIER_VERSION, OutcomeThresholds, classify
 
-__all__ = ["SURFACE_CONTACT_HEIGHT", "load_reference", "impact_outcome", "reference_summary"]
+__all__ = ["SURFACE_CONTACT_HEIGHT", "load_reference", "impact_outcome", "reference_summary", "bond_dem_values"]
 
 _TABLES = ("beds", "impact_runs", "impact_trajectories", "plate_runs", "plate_records", "tensile_runs",
            "tensile_records")
+#: Tables whose rows carry the DEM Bond number.
+_BOND_TABLES = ("beds", "impact_runs", "map_runs")
+#: Per-impact columns of `reference_summary` copied from `impact_runs.csv` where the export has them.
+IMPACT_GROUPS = ("pi_e", "pi_eta", "adhesion_elastic", "length", "arm", "impactor_cohesion")
+#: Per-bed columns of `reference_summary` copied from `beds.csv` where the export has them.
+BED_REST = ("at_rest", "rest_rms_max", "rest_limit")
 
 
-def load_reference(data_dir: Path) -> dict:
+def bond_dem_values(df: pd.DataFrame) -> np.ndarray:
+    """The DEM Bond numbers rho g a^2 / gamma_s of a run table, inf where cohesionless.
+
+    Reads `bond_dem` if present (empty cells, where gamma_s = 0, mean infinity), else the
+    older exports' `bond`; an empty cell with gamma_s > 0 stays NaN (not known).
+
+    Raises:
+        ParameterError: the table has neither column.
+    """
+    name = "bond_dem" if "bond_dem" in df.columns else "bond" if "bond" in df.columns else None
+    if name is None:
+        raise ParameterError("table", f"columns {list(df.columns)[:6]}...", "a DEM run table with bond_dem (or bond)")
+    b = pd.to_numeric(df[name], errors="coerce").to_numpy(dtype=float)
+    if "gamma_s" in df.columns:
+        cohesionless = pd.to_numeric(df["gamma_s"], errors="coerce").to_numpy(dtype=float) == 0
+        b = np.where(np.isnan(b) & cohesionless, np.inf, b)
+    return b
+
+
+def _read_csv(path: Path, parameter: str) -> pd.DataFrame:
+    try:
+        return pd.read_csv(path)
+    except (FileNotFoundError, pd.errors.EmptyDataError):
+        return pd.DataFrame()
+    except IsADirectoryError:
+        raise ParameterError(f"{parameter} ({path})", "a folder", "a CSV table of the DEM reference") from None
+    except (pd.errors.ParserError, UnicodeDecodeError, ValueError) as exc:
+        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ParameterError(f"{parameter} ({path})", f"an unreadable table ({reason})",
+                             "a CSV table of the DEM reference (as `drft dem reference` exports)") from None
+    except OSError as exc:
+        raise ParameterError(f"{parameter} ({path})", f"an unreadable file ({exc.strerror or exc})",
+                             "a readable CSV table") from None
+
+
+def _read_json(path: Path, parameter: str) -> dict:
+    if not path.exists():
+        return {}
+    try:
+        obj = json.loads(path.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise ParameterError(f"{parameter} ({path})", f"invalid JSON (line {exc.lineno}, column {exc.colno})",
+                             "a provenance record of strict JSON (as `drft dem reference` exports)") from None
+    except (UnicodeDecodeError, OSError) as exc:
+        raise ParameterError(f"{parameter} ({path})", f"an unreadable file ({type(exc).__name__})",
+                             "a provenance record of UTF-8 JSON") from None
+    if not isinstance(obj, dict):
+        raise ParameterError(f"{parameter} ({path})", f"a JSON {type(obj).__name__}", "a JSON object")
+    return obj
+
+
+def load_reference(data_dir: Path, *, parameter: str = "data_dir") -> dict:
     """The bundled tables as DataFrames (empty ones for tables with no rows) plus provenance;
-    the DEM maps under `map_runs`, `map_trajectories`, `map_provenance`."""
+    the DEM maps under `map_runs`, `map_trajectories`, `map_provenance`.
+
+    Run tables get `bond_dem` (`bond_dem_values`) in place of an older `bond`.
+
+    Arguments:
+        data_dir: the reference folder (`dem_reference.DATA_DIR` for the bundled one).
+        parameter: the name given in errors (the command-line option, say `--data`).
+
+    Raises:
+        ParameterError: `data_dir` is not an existing folder, or a table or provenance
+            record in it cannot be read (the file named).
+    """
     data_dir = Path(data_dir)
-    out = {}
-    for name in _TABLES:
-        path = data_dir / f"{name}.csv"
-        try:
-            out[name] = pd.read_csv(path)
-        except (FileNotFoundError, pd.errors.EmptyDataError):
-            out[name] = pd.DataFrame()
-    prov = data_dir / "provenance.json"
-    out["provenance"] = json.loads(prov.read_text()) if prov.exists() else {}
+    if not data_dir.is_dir():
+        raise ParameterError(parameter, str(data_dir), "an existing folder of the DEM reference "
+                             "(a file)" if data_dir.exists() else "an existing folder of the DEM reference")
+    out = {name: _read_csv(data_dir / f"{name}.csv", parameter) for name in _TABLES}
+    out["provenance"] = _read_json(data_dir / "provenance.json", parameter)
     # DEM behaviour maps (`drft dem map`), exported on their own into maps/.
     for name in ("map_runs", "map_trajectories"):
-        try:
-            out[name] = pd.read_csv(data_dir / "maps" / f"{name}.csv")
-        except (FileNotFoundError, pd.errors.EmptyDataError):
-            out[name] = pd.DataFrame()
-    mprov = data_dir / "maps" / "provenance.json"
-    out["map_provenance"] = json.loads(mprov.read_text()) if mprov.exists() else {}
+        out[name] = _read_csv(data_dir / "maps" / f"{name}.csv", parameter)
+    out["map_provenance"] = _read_json(data_dir / "maps" / "provenance.json", parameter)
+    for name in _BOND_TABLES:
+        df = out[name]
+        if len(df) and ("bond_dem" in df.columns or "bond" in df.columns):
+            bonds = bond_dem_values(df)
+            at = df.columns.get_loc("bond_dem" if "bond_dem" in df.columns else "bond")
+            df = df.drop(columns=[c for c in ("bond", "bond_dem") if c in df.columns])
+            df.insert(at, "bond_dem", bonds)
+            out[name] = df
     return out
 
 
@@ -53,40 +129,63 @@ def impact_outcome(traj: pd.DataFrame, radius: float, g: float,
 
     Contact with the surface: a non-zero contact count averaged over the output interval
     while the disc's lowest point is below `surface_contact_height` [m]; heights are above
-    the local surface measured before the impact.
+    the local surface measured before the impact. The rules are `drft.classify`'s
+    (`drft.CLASSIFIER_VERSION`), with the disc's spin in its kinetic energy.
     """
     bottom = traj["z"].to_numpy() - radius
     contact = (traj["contacts"].to_numpy() > 0) & (bottom < surface_contact_height)
     return classify(
         traj["x"].to_numpy(), bottom, contact,
         traj["u"].to_numpy(), traj["w"].to_numpy(), radius=radius, g=g, t=traj["t"].to_numpy(),
-        thresholds=thresholds,
+        omega=traj["omega"].to_numpy() if "omega" in traj else None, thresholds=thresholds,
     )
 
 
-def reference_summary(data_dir: Path, restitution_speeds=(0.01, 0.1, 1.0)) -> dict:
+def _plain(v):
+    """A table cell as a JSON-ready Python value (numpy scalars unwrapped; NaN stays a float)."""
+    if isinstance(v, np.generic):
+        v = v.item()
+    return v
+
+
+def reference_summary(data_dir: Path, restitution_speeds=(0.01, 0.1, 1.0), *, parameter: str = "data_dir") -> dict:
     """What the bundled reference holds: impacts with outcomes, beds, plates, tensile tests.
 
-    Returns a JSON-ready dict. Restitution is measured afresh (two-grain LAMMPS runs,
-    about a second) unless `restitution_speeds` is empty.
+    Per impact: where and how it ran, `bond_dem` (the DEM Bond number rho g a^2 / gamma_s,
+    inf when cohesionless), the outcome by drft's classifier (`classifier`, re-classified
+    from the bundled trajectory) and, where `impact_runs.csv` has them, the scaled groups
+    `pi_e`, `pi_eta`, `adhesion_elastic`, `length` [m], the `arm` of the plan and
+    `impactor_cohesion` (None where the export predates them). Per bed: grains, packing
+    and, where `beds.csv` has them, `at_rest`, `rest_rms_max`, `rest_limit`.
+
+    Returns a dict for `analysis._io.json_text` (non-finite values, such as an infinite
+    Bond number, become null there). Restitution is measured afresh (two-grain LAMMPS
+    runs, about a second) unless `restitution_speeds` is empty.
+
+    Raises:
+        ParameterError: `data_dir` missing, or a file in it unreadable (`load_reference`).
     """
-    ref = load_reference(data_dir)
+    ref = load_reference(data_dir, parameter=parameter)
     runs, traj = ref["impact_runs"], ref["impact_trajectories"]
     impacts = []
     for _, r in runs.iterrows():
-        t = traj[traj["run_id"] == r["run_id"]]
+        t = traj[traj["run_id"] == r["run_id"]] if len(traj) else traj
         impacts.append({
-            "run_id": r["run_id"], "gravity": r["gravity"], "g": float(r["g"]), "bond": float(r["bond"]),
+            "run_id": r["run_id"], "gravity": r["gravity"], "g": float(r["g"]), "bond_dem": float(r["bond_dem"]),
             "gamma_s": float(r["gamma_s"]), "location": float(r["location"]), "froude": float(r["froude"]),
-            "angle_deg": float(r["angle_deg"]), "outcome": impact_outcome(t, float(r["radius"]), float(r["g"])),
-            "rows": int(len(t)), "t_end": float(r["t_end"]),
-            "max_depth": float(max(0.0, np.max(r["radius"] - t["z"]))), "wall_s": float(r["wall_s"]),
+            "angle_deg": float(r["angle_deg"]),
+            "outcome": impact_outcome(t, float(r["radius"]), float(r["g"])) if len(t) else None,
+            "classifier": CLASSIFIER_VERSION, "rows": int(len(t)), "t_end": float(r["t_end"]),
+            "max_depth": float(max(0.0, np.max(r["radius"] - t["z"]))) if len(t) else math.nan,
+            "wall_s": float(r.get("wall_s", math.nan)),
+            **{k: (_plain(r[k]) if k in r.index else None) for k in IMPACT_GROUPS},
         })
-    beds = [
-        {k: (float(v) if isinstance(v, (int, float, np.floating, np.integer)) else v) for k, v in row.items()}
-        for row in ref["beds"][["bed_id", "gravity", "g", "gamma_s", "n_grains", "packing_fraction",
-                                "surface_height"]].to_dict("records")
-    ] if len(ref["beds"]) else []
+    beds = []
+    for _, b in ref["beds"].iterrows():
+        row = {k: _plain(b[k]) for k in ("bed_id", "gravity", "g", "gamma_s", "n_grains", "packing_fraction",
+                                         "surface_height") if k in b.index}
+        row.update({k: (_plain(b[k]) if k in b.index else None) for k in BED_REST})
+        beds.append(row)
     restitution = {}
     if restitution_speeds:
         from ._contact import measure_restitution
@@ -94,6 +193,7 @@ def reference_summary(data_dir: Path, restitution_speeds=(0.01, 0.1, 1.0)) -> di
         restitution = {f"{v:g}": measure_restitution(v) for v in restitution_speeds}
     prov = ref["provenance"]
     return {
+        "classifier": CLASSIFIER_VERSION,
         "impacts": impacts,
         "beds": beds,
         "plates": int(len(ref["plate_runs"])),

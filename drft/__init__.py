@@ -15,7 +15,15 @@ _jax.config.update("jax_enable_x64", True)
 from ._alpha import LI2013_COEFFICIENTS, li2013_generic, li2013_plate_drag_generic
 from ._errors import ParameterError
 from ._model import ALPHA_MODELS, PAPER_ALPHA_X, Impactor, Medium, SolverSettings, default_zeta
-from ._outcome import OUTCOMES, OutcomeThresholds, classify
+from ._observe import Flight, Observables
+from ._outcome import (
+    CLASSIFIER_VERSION,
+    OUTCOMES,
+    OutcomeThresholds,
+    classify,
+    classify_observed,
+    outcome_margins,
+)
 from ._presets import (
     EARTH_GRAVITY,
     GRAIN_DENSITY,
@@ -39,16 +47,18 @@ from ._presets import (
     traction_from_bond,
 )
 from ._simulate import BatchResult, Trajectory, drft_contact, simulate, simulate_batch
-from ._solver import STATUS, Coefficients, coefficients, initial_state, make_solver, tractions
-from ._sweep import PAPER_ANGLES, PAPER_SPEEDS, SweepResult, sweep
+from ._solver import STATUS, Coefficients, coefficients, evaluate_dense, initial_state, make_solver, tractions
+from ._sweep import PAPER_ANGLES, PAPER_SPEEDS, SweepResult, sweep, sweep_convergence
 
 __version__ = "0.1.0"
 
 __all__ = [
     "ALPHA_MODELS",
     "BatchResult",
+    "CLASSIFIER_VERSION",
     "Coefficients",
     "EARTH_GRAVITY",
+    "Flight",
     "GRAIN_DENSITY",
     "GRAVITY",
     "GrainMaterial",
@@ -57,6 +67,7 @@ __all__ = [
     "LI2013_COEFFICIENTS",
     "Medium",
     "OUTCOMES",
+    "Observables",
     "OutcomeThresholds",
     "PACKING_FRACTION",
     "PAPER_ALPHA_X",
@@ -72,9 +83,11 @@ __all__ = [
     "Trajectory",
     "bond",
     "classify",
+    "classify_observed",
     "coefficients",
     "default_zeta",
     "drft_contact",
+    "evaluate_dense",
     "froude",
     "froude_scaled_speed",
     "gamma_s_from_bond",
@@ -84,11 +97,13 @@ __all__ = [
     "li2013_generic",
     "li2013_plate_drag_generic",
     "make_solver",
+    "outcome_margins",
     "resolve_gravity",
     "simulate",
     "simulate_batch",
     "speed_from_froude",
     "sweep",
+    "sweep_convergence",
     "tensile_strength_fit",
     "traction_bond",
     "traction_from_bond",

@@ -43,8 +43,17 @@ class Impactor(eqx.Module):
     density: float = GRAIN_DENSITY
 
     def __check_init__(self):
-        check_positive("radius", self.radius, "m")
-        check_positive("density", self.density, "kg/m^3")
+        radius = check_positive("radius", self.radius, "m")
+        density = check_positive("density", self.density, "kg/m^3")
+        try:
+            area = math.pi * radius**2
+        except OverflowError:
+            area = math.inf
+        if not math.isfinite(area):
+            raise ParameterError("radius", self.radius, "> 0 m with a finite disc area pi radius^2")
+        if not math.isfinite(density * area):
+            raise ParameterError("density", self.density,
+                                 f"> 0 kg/m^3 with a finite mass per length density pi radius^2 (radius {radius:g} m)")
 
     @property
     def mass(self) -> float:
@@ -54,6 +63,12 @@ class Impactor(eqx.Module):
 
 class Medium(eqx.Module):
     """The granular half-space of the DRFT model.
+
+    Its values are checked when it is built, so they must be concrete numbers: a Medium
+    built inside `jax.jit` / `jax.vmap` from traced values is refused with a message
+    saying so (`drft._errors.ConcreteValueRequired`, a `ParameterError`). To batch or
+    differentiate over the medium, transform over `drft.Coefficients` (from
+    `drft.coefficients(impactor, medium, g)` outside the transformation).
 
     Attributes:
         grain_density: grain material density [kg/m^3].
@@ -96,6 +111,11 @@ class Medium(eqx.Module):
         return default_zeta(self.alpha_model) if self.zeta is None else float(self.zeta)
 
 
+def _is_int(value) -> bool:
+    """An integer, not a bool (`True` is not 1 step)."""
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
 class SolverSettings(eqx.Module):
     """Numerical settings, all dimensionless (lengths / a, time / sqrt(a/g)).
 
@@ -104,7 +124,9 @@ class SolverSettings(eqx.Module):
         rtol, atol: adaptive step tolerances (Tsit5, PID controller).
         t_max: longest simulated time [sqrt(a/g)].
         max_steps: solver step limit; a trajectory that reaches it is `unresolved`.
-        n_save: number of saved samples, uniformly over [0, t_max].
+        n_save: rows of `simulate`'s output, uniformly over the trajectory's own duration
+            (the last the terminal state); batches save this many samples of
+            linspace(0, t_max, n_save) (plus the terminal state).
         rest_speed: terminal event when the disc's speed falls below this [sqrt(g a)] while
             its lowest point is below the surface.
         escape_height: terminal event when the disc's lowest point is this far above the
@@ -118,20 +140,20 @@ class SolverSettings(eqx.Module):
     atol: float = 1e-8
     t_max: float = 40.0
     max_steps: int = eqx.field(default=10000, static=True)
-    n_save: int = eqx.field(default=201, static=True)
+    n_save: int = eqx.field(default=401, static=True)
     rest_speed: float = 2e-3
     escape_height: float = 1.0
     cohesion_depth: float = 1e-2
 
     def __check_init__(self):
-        if not (isinstance(self.n_gauss, int) and self.n_gauss >= 1):
+        if not (_is_int(self.n_gauss) and self.n_gauss >= 1):
             raise ParameterError("n_gauss", self.n_gauss, "integer >= 1")
         check_positive("rtol", self.rtol)
         check_positive("atol", self.atol)
         check_positive("t_max", self.t_max)
-        if not (isinstance(self.max_steps, int) and self.max_steps >= 1):
+        if not (_is_int(self.max_steps) and self.max_steps >= 1):
             raise ParameterError("max_steps", self.max_steps, "integer >= 1")
-        if not (isinstance(self.n_save, int) and self.n_save >= 2):
+        if not (_is_int(self.n_save) and self.n_save >= 2):
             raise ParameterError("n_save", self.n_save, "integer >= 2")
         check_positive("rest_speed", self.rest_speed)
         check_positive("escape_height", self.escape_height)

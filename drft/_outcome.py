@@ -1,21 +1,35 @@
 """The one outcome classifier: full-stop, roll-out, ricochet, or unresolved.
 
-Used for every trajectory, DRFT or DEM. The paper's definitions (after Wright et al. 2020):
-full-stop, the impactor stays in its initial crater; roll-out, it leaves the crater keeping
-contact with the surface; ricochet, it leaves the crater with no further contact.
-Operationally, with lengths in impactor radii a and speeds in sqrt(g a):
+Used for every trajectory, DRFT or DEM (`CLASSIFIER_VERSION` names the rules; exports and
+reports record it). The paper's definitions (after Wright et al. 2020): full-stop, the
+impactor stays in its crater; roll-out, it leaves the crater keeping contact with the
+*surface*; ricochet, it leaves the crater with no further contact with the surface.
+Operationally, with lengths in impactor radii a, speeds in sqrt(g a), energies in m g a,
+b the height of the disc's lowest point above the (undisturbed, local) surface:
 
-- the crater starts where the disc first touches the surface (centre x there, x_c);
-- the disc is airborne when its lowest point is at least `airborne_height` above the
-  surface (higher than any contact with the surface reaches, so this needs no contact flag
-  at that instant: a sample's flag may record a touch earlier in its interval); an airborne
-  phase that never lands again, or lands more than `crater_length` beyond x_c, is a
-  ricochet (one that falls back into the crater does not count);
-- otherwise a disc whose centre ends more than `crater_length` beyond x_c rolled out (it
-  left without flying: skimming hops lower than `airborne_height` count as contact), and
-  one that comes to rest (speed below `rest_speed`) within it stopped;
-- a trajectory with no contact, one still moving inside the crater at its end, or one the
-  solver did not finish is `unresolved`, never a silent outcome.
+- the crater starts where the disc first touches the surface (centre x there, x_c), and
+  its exit is at x_c + `crater_length`;
+- roll-out: the disc is in contact *at the surface* beyond the exit: centre beyond x_c +
+  `crater_length`, b >= -`surface_tolerance`, and not rising into a flight (the ballistic
+  apex of its lowest point from there, b + max(w, 0)^2 / 2g, below `airborne_height`).
+  A disc that ploughs on beyond the exit buried deeper than that has not left its crater
+  (the crater is the trench it digs);
+- ricochet: an airborne phase (b >= `airborne_height`) that never lands again, or lands
+  (next contact below the airborne height) beyond the exit; one that falls back into the
+  crater does not count;
+- the first of the two decides (a disc that rolled out and hops later rolled out);
+- full-stop: otherwise, a disc at rest at the end (speed below `rest_speed`, or the
+  positional test of `rest_window` / `rest_spread`), wherever it is, or (named rule
+  `trapped`) buried deeper than the tolerance with a kinetic energy below the potential
+  energy it needs to lift its lowest point back to the surface band, KE < -b - tol: the
+  bed only takes energy, so it can never get out;
+- a trajectory with no contact, one still ploughing at its end with the energy to get
+  out, or one the solver did not finish is `unresolved`, never a silent outcome.
+
+`classify` applies the rules to samples (DEM output, or any sampled trajectory);
+`classify_observed` to the continuous observables that the DRFT solver latches during the
+solve (`drft._observe`, where the same rules run in continuous time and also say when the
+outcome has become certain, for sweeps that stop there).
 """
 
 from __future__ import annotations
@@ -25,11 +39,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._errors import check_positive
+from ._errors import ParameterError, check_positive, check_range
 
-__all__ = ["OUTCOMES", "OutcomeThresholds", "classify"]
+__all__ = ["CLASSIFIER_VERSION", "OUTCOMES", "OutcomeThresholds", "classify", "classify_observed", "outcome_margins"]
 
 OUTCOMES = ("full-stop", "roll-out", "ricochet", "unresolved")
+#: Name of the rules in this module; recorded with every exported outcome.
+CLASSIFIER_VERSION = "depth-aware-1"
 
 
 @dataclass(frozen=True)
@@ -38,27 +54,46 @@ class OutcomeThresholds:
 
     Attributes:
         crater_length: travel of the centre beyond the first-contact point that leaves the
-            crater [a].
+            crater [a]: two diameters, longer than the crater a disc digs on entry at the
+            paper's steepest full-stops, shorter than the shallowest roll-outs' run-out.
         airborne_height: height of the lowest point above the surface that counts as
-            airborne [a] (DEM grains are ~0.16 a in radius).
+            airborne [a]: above any grain of the bed (DEM grains are 0.13-0.19 a in radius,
+            the surface is rough by about one grain diameter), so a sample this high is
+            free of the bed whatever its contact flag says.
+        surface_tolerance: how far below the undisturbed surface the lowest point may be
+            and still count as *at the surface* [a]: one largest grain radius (1.44 mm,
+            0.19 a), the roughness of the poured bed; a DRFT disc rolling or resting on the
+            surface sinks about 0.1 a (its weight on the quasi-static resistance), a disc
+            in its trench lies deeper.
         rest_speed: speed below which the disc is at rest [sqrt(g a)].
         rest_window, rest_spread: a disc whose centre moved less than `rest_spread` [a]
             (range of x and of z) over the final `rest_window` [sqrt(a/g)] is at rest too,
             whatever its speed: a disc glued into a cohesive DEM bed vibrates in place.
+        trapped: apply the named rule `trapped` (buried, KE < -b - surface_tolerance:
+            full-stop).
     """
 
     crater_length: float = 4.0
     airborne_height: float = 0.5
+    surface_tolerance: float = 0.2
     rest_speed: float = 0.05
     rest_window: float = 1.0
     rest_spread: float = 0.1
+    trapped: bool = True
 
     def __post_init__(self):
         check_positive("crater_length", self.crater_length)
         check_positive("airborne_height", self.airborne_height)
+        check_range("surface_tolerance", self.surface_tolerance, 0.0, self.airborne_height, hi_open=True, unit="a")
         check_positive("rest_speed", self.rest_speed)
         check_positive("rest_window", self.rest_window)
         check_positive("rest_spread", self.rest_spread)
+        if not isinstance(self.trapped, bool):
+            raise ParameterError("trapped", self.trapped, "True or False")
+
+    def as_array(self) -> np.ndarray:
+        """(crater_length, airborne_height, surface_tolerance, trapped) for the solver."""
+        return np.array([self.crater_length, self.airborne_height, self.surface_tolerance, float(self.trapped)])
 
 
 def classify(
@@ -71,10 +106,11 @@ def classify(
     radius: float,
     g: float,
     t=None,
+    omega=None,
     finished: bool = True,
     thresholds: OutcomeThresholds = OutcomeThresholds(),
 ) -> str:
-    """Outcome of one trajectory.
+    """Outcome of one sampled trajectory.
 
     Arguments:
         x: centre position along the impact direction, unwrapped [m] (samples in time order).
@@ -85,6 +121,7 @@ def classify(
         u, w: velocity components [m/s].
         radius: impactor radius a [m]. g: gravity [m/s^2].
         t: sample times [s]; enables the positional rest test (`rest_window`).
+        omega: spin [rad/s], for the kinetic energy of the `trapped` rule (0 if not given).
         finished: False when the solver stopped before the trajectory's end (step limit).
         thresholds: the classifier's thresholds.
 
@@ -93,19 +130,30 @@ def classify(
     """
     x, bottom, u, w = (np.asarray(v, dtype=float) for v in (x, bottom, u, w))
     t = np.full(len(x), np.nan) if t is None else np.asarray(t, dtype=float)
+    om = np.zeros(len(x)) if omega is None else np.asarray(omega, dtype=float)
     contact = np.asarray(contact, dtype=bool)
-    ok = np.isfinite(x) & np.isfinite(bottom) & np.isfinite(u) & np.isfinite(w)
-    x, bottom, contact, u, w, t = x[ok], bottom[ok], contact[ok], u[ok], w[ok], t[ok]
+    ok = np.isfinite(x) & np.isfinite(bottom) & np.isfinite(u) & np.isfinite(w) & np.isfinite(om)
+    x, bottom, contact, u, w, t, om = x[ok], bottom[ok], contact[ok], u[ok], w[ok], t[ok], om[ok]
     if not finished or len(x) == 0 or not contact.any():
         return "unresolved"
     a = radius
     crater = thresholds.crater_length * a
+    tol = thresholds.surface_tolerance * a
     i0 = int(np.argmax(contact))
     x_c = x[i0]
-    airborne = bottom >= thresholds.airborne_height * a
+    h_air = thresholds.airborne_height * a
+    airborne = bottom >= h_air
+    # Roll-out: the first sample in contact at the surface beyond the exit and not rising
+    # into a flight (ballistic apex of the lowest point below the airborne height).
+    after = np.arange(len(x)) >= i0
+    low = bottom + 0.5 * np.maximum(w, 0.0) ** 2 / g < h_air
+    rolls = np.nonzero(after & contact & (bottom >= -tol) & (x - x_c > crater) & low)[0]
+    m = int(rolls[0]) if len(rolls) else len(x)
+    # Ricochet: an airborne phase that starts before that and lands beyond the exit or
+    # never lands.
     i = i0
     while True:
-        later = np.nonzero(airborne[i:])[0]
+        later = np.nonzero(airborne[i:m])[0]
         if len(later) == 0:
             break
         j = i + int(later[0])
@@ -118,7 +166,7 @@ def classify(
         if x[k] - x_c > crater:
             return "ricochet"
         i = k
-    if x[-1] - x_c > crater:  # out of the crater without an airborne phase
+    if m < len(x):
         return "roll-out"
     at_rest = math.hypot(u[-1], w[-1]) < thresholds.rest_speed * math.sqrt(g * a)
     if not at_rest and np.isfinite(t).all() and t[-1] - t[0] >= thresholds.rest_window * math.sqrt(a / g):
@@ -126,5 +174,71 @@ def classify(
         spread = max(np.ptp(x[last]), np.ptp(bottom[last]))
         at_rest = spread < thresholds.rest_spread * a
     if at_rest:
-        return "roll-out" if x[-1] - x_c > crater else "full-stop"
+        return "full-stop"
+    ke = 0.5 * (u[-1] ** 2 + w[-1] ** 2) + 0.25 * (a * om[-1]) ** 2  # per unit mass [J/kg]
+    if thresholds.trapped and bottom[-1] < -tol and ke < g * (-bottom[-1] - tol):
+        return "full-stop"
     return "unresolved"
+
+
+def classify_observed(obs, status: str, final, thresholds: OutcomeThresholds = OutcomeThresholds()) -> str:
+    """Outcome of a DRFT trajectory from its latched continuous observables.
+
+    Arguments:
+        obs: the latched vector at the end of the solve (dimensionless, `drft._observe`).
+        status: the solver's terminal status (`drft.STATUS`).
+        final: dimensionless final state (x, z, phi, u, w, omega, ...).
+        thresholds: the thresholds the solve latched with (the same as for `classify`).
+
+    Returns:
+        One of `OUTCOMES`. The rules are `classify`'s, evaluated on the continuous
+        solution: the latched decision if any; else a disc that rolled out is a roll-out;
+        else rest (or speed below `rest_speed`, or `trapped`) is a full-stop.
+    """
+    from ._observe import CONTACT, DECIDED, DECISIONS, T_ROLL
+
+    obs = np.asarray(obs, dtype=float)
+    final = np.asarray(final, dtype=float)
+    if status in ("max_steps", "failed") or not np.all(np.isfinite(final[:6])) or obs[CONTACT] <= 0:
+        return "unresolved"
+    decided = DECISIONS[int(obs[DECIDED])]
+    if decided is not None:
+        return decided
+    if np.isfinite(obs[T_ROLL]):
+        return "roll-out"
+    b = final[1] - 1.0
+    ke = 0.5 * (final[3] ** 2 + final[4] ** 2) + 0.25 * final[5] ** 2
+    tol = thresholds.surface_tolerance
+    if status == "rest" or math.hypot(final[3], final[4]) < thresholds.rest_speed:
+        return "full-stop"
+    if thresholds.trapped and b < -tol and ke < -b - tol:
+        return "full-stop"
+    return "unresolved"
+
+
+def outcome_margins(obs, final, thresholds: OutcomeThresholds = OutcomeThresholds()) -> dict:
+    """Distances [a, or m g a for energies] of a DRFT trajectory's decisive quantities to
+    the classifier's thresholds; `margin` is the smallest in magnitude (NaN: none applies).
+
+    `exit_depth`: lowest point at the crater exit + surface_tolerance (> 0: at the surface);
+    `apex`: highest flight apex - airborne_height; `landing`: landing of the highest flight
+    beyond the exit; `trapped`: -b - tol - KE at the end (> 0: trapped).
+    """
+    from ._observe import B_EXIT, FL0, N_FL, N_FLIGHTS, X_C
+
+    obs = np.asarray(obs, dtype=float)
+    final = np.asarray(final, dtype=float)
+    th = thresholds
+    out = {"exit_depth": obs[B_EXIT] + th.surface_tolerance, "apex": np.nan, "landing": np.nan}
+    n = min(int(obs[N_FL]), N_FLIGHTS)
+    if n:
+        fl = obs[FL0 : FL0 + 5 * n].reshape(n, 5)
+        j = int(np.argmax(fl[:, 2]))
+        out["apex"] = fl[j, 2] - th.airborne_height
+        out["landing"] = fl[j, 4] - obs[X_C] - th.crater_length
+    b = final[1] - 1.0
+    ke = 0.5 * (final[3] ** 2 + final[4] ** 2) + 0.25 * final[5] ** 2
+    out["trapped"] = -b - th.surface_tolerance - ke
+    vals = [abs(v) for v in out.values() if np.isfinite(v)]
+    out["margin"] = min(vals) if vals else np.nan
+    return {k: float(v) for k, v in out.items()}

@@ -107,25 +107,77 @@ def resolve_gravity(value: str | float) -> float:
     return check_positive("gravity", value, "m/s^2")
 
 
+def _bond_value(name: str, bo) -> float:
+    """A Bond number as a float: > 0, or +inf for no cohesion."""
+    accepted = "> 0 (inf: no cohesion)"
+    try:
+        if not isinstance(bo, bool | str | bytes) and getattr(bo, "ndim", 0) == 0 and float(bo) == math.inf:
+            return math.inf
+    except (TypeError, ValueError):
+        pass  # refused (or, for a traced value, explained) below
+    try:
+        return check_positive(name, bo)
+    except ParameterError as exc:
+        if type(exc) is not ParameterError:
+            raise
+        raise ParameterError(name, bo, accepted) from None
+
+
+def _sizes(g, a) -> tuple[float, float]:
+    return check_positive("gravity", g, "m/s^2"), check_positive("radius", a, "m")
+
+
 def froude(speed: float, g: float, a: float = IMPACTOR_RADIUS) -> float:
-    """Froude number Fr = v / sqrt(g a) [-] (speed in m/s, g in m/s^2, a in m)."""
+    """Froude number Fr = v / sqrt(g a) [-] (speed in m/s, g in m/s^2, a in m).
+
+    Raises:
+        ParameterError: speed not finite and > 0, or g, a not finite and > 0.
+    """
+    speed = check_positive("speed", speed, "m/s")
+    g, a = _sizes(g, a)
     return speed / math.sqrt(g * a)
 
 
 def speed_from_froude(fr: float, g: float, a: float = IMPACTOR_RADIUS) -> float:
-    """Impact speed v = Fr sqrt(g a) [m/s]."""
-    return fr * math.sqrt(g * a)
+    """Impact speed v = Fr sqrt(g a) [m/s].
+
+    Raises:
+        ParameterError: Fr not finite and > 0 (or so large that v is not finite), or g, a
+            not finite and > 0.
+    """
+    fr = check_positive("froude", fr)
+    g, a = _sizes(g, a)
+    v = fr * math.sqrt(g * a)
+    if not math.isfinite(v):
+        raise ParameterError("froude", fr, f"> 0 with a finite speed Fr sqrt(g a) (g = {g:g} m/s^2, a = {a:g} m)")
+    return v
 
 
 def froude_scaled_speed(speed_earth: float, g: float) -> float:
-    """The paper's v* = v sqrt(g*/g_E) [m/s] for an Earth speed `speed_earth` [m/s]."""
-    return speed_earth * math.sqrt(g / EARTH_GRAVITY)
+    """The paper's v* = v sqrt(g*/g_E) [m/s] for an Earth speed `speed_earth` [m/s].
+
+    Raises:
+        ParameterError: speed_earth or g not finite and > 0.
+    """
+    speed_earth = check_positive("speed_earth", speed_earth, "m/s")
+    return speed_earth * math.sqrt(check_positive("gravity", g, "m/s^2") / EARTH_GRAVITY)
+
+
+def _material(g, a, rho) -> tuple[float, float, float]:
+    g, a = _sizes(g, a)
+    return g, a, check_positive("density", rho, "kg/m^3")
 
 
 def bond(
     gamma_s: float, g: float, a: float = IMPACTOR_RADIUS, rho: float = GRAIN_DENSITY
 ) -> float:
-    """Bond number Bo = rho g a^2 / gamma_s [-]; infinite for gamma_s = 0 [J/m^2]."""
+    """The DEM's Bond number Bo = rho g a^2 / gamma_s [-]; infinite for gamma_s = 0 [J/m^2].
+
+    Raises:
+        ParameterError: gamma_s not finite and >= 0; g, a, rho not finite and > 0.
+    """
+    gamma_s = check_range("gamma_s", gamma_s, 0.0, math.inf, hi_open=True, unit="J/m^2")
+    g, a, rho = _material(g, a, rho)
     if gamma_s == 0:
         return math.inf
     return rho * g * a**2 / gamma_s
@@ -134,10 +186,15 @@ def bond(
 def gamma_s_from_bond(
     bo: float, g: float, a: float = IMPACTOR_RADIUS, rho: float = GRAIN_DENSITY
 ) -> float:
-    """Surface energy density gamma_s = rho g a^2 / Bo [J/m^2]; 0 for Bo = inf."""
+    """Surface energy density gamma_s = rho g a^2 / Bo [J/m^2]; 0 for Bo = inf.
+
+    Raises:
+        ParameterError: Bo not > 0 (inf allowed); g, a, rho not finite and > 0.
+    """
+    bo = _bond_value("bond", bo)
+    g, a, rho = _material(g, a, rho)
     if math.isinf(bo):
         return 0.0
-    check_positive("bond", bo)
     return rho * g * a**2 / bo
 
 
@@ -149,29 +206,46 @@ PAPER_SIGMA_LISTED: tuple[float, ...] = (0.0, 0.0133, 0.1319, 26.9339)
 
 
 def tensile_strength_fit(gamma_s: float) -> float:
-    """The paper's fit log10 sigma = 1.4354 log10 gamma_s + 1.4303 [Pa], gamma_s [J/m^2]."""
+    """The paper's fit log10 sigma = 1.4354 log10 gamma_s + 1.4303 [Pa], gamma_s [J/m^2] (0 for 0).
+
+    Raises:
+        ParameterError: gamma_s not finite and >= 0 (or so large that sigma is not finite).
+    """
+    gamma_s = check_range("gamma_s", gamma_s, 0.0, math.inf, hi_open=True, unit="J/m^2")
     if gamma_s == 0:
         return 0.0
-    check_positive("gamma_s", gamma_s, "J/m^2")
-    return 10.0 ** (1.4354 * math.log10(gamma_s) + 1.4303)
+    try:
+        return 10.0 ** (1.4354 * math.log10(gamma_s) + 1.4303)
+    except OverflowError:
+        raise ParameterError("gamma_s", gamma_s, "[0, inf) J/m^2 with a finite fitted sigma") from None
 
 
 def traction_bond(cohesion: float, g: float, a: float = IMPACTOR_RADIUS, rho: float = GRAIN_DENSITY) -> float:
     """Bond number of a DRFT cohesive traction, Bo_c = rho g a / c [-] (infinite for c = 0 Pa).
 
     It is the group that the DRFT equations contain (disc weight per area over the
-    cohesive traction); the paper's Bo = rho g a^2 / gamma_s is the DEM's.
+    cohesive traction); the paper's Bo = rho g a^2 / gamma_s is the DEM's (`bond`).
+
+    Raises:
+        ParameterError: cohesion not finite and >= 0; g, a, rho not finite and > 0.
     """
+    cohesion = check_range("cohesion", cohesion, 0.0, math.inf, hi_open=True, unit="Pa")
+    g, a, rho = _material(g, a, rho)
     if cohesion == 0:
         return math.inf
     return rho * g * a / cohesion
 
 
 def traction_from_bond(bo: float, g: float, a: float = IMPACTOR_RADIUS, rho: float = GRAIN_DENSITY) -> float:
-    """Cohesive traction c = rho g a / Bo_c [Pa] (0 for Bo_c = inf)."""
+    """Cohesive traction c = rho g a / Bo_c [Pa] (0 for Bo_c = inf).
+
+    Raises:
+        ParameterError: Bo_c not > 0 (inf allowed; named `bond`); g, a, rho not finite and > 0.
+    """
+    bo = _bond_value("bond", bo)
+    g, a, rho = _material(g, a, rho)
     if math.isinf(bo):
         return 0.0
-    check_positive("bond", bo)
     return rho * g * a / bo
 
 
@@ -179,10 +253,13 @@ def gamma_s_from_tensile_strength(sigma: float) -> float:
     """Inverse of `tensile_strength_fit`: the gamma_s [J/m^2] whose fitted sigma is `sigma` [Pa].
 
     Used to place a DRFT cohesive traction c on the paper's gamma_s axis (c = sigma).
+
+    Raises:
+        ParameterError: sigma not finite and >= 0.
     """
+    sigma = check_range("sigma", sigma, 0.0, math.inf, hi_open=True, unit="Pa")
     if sigma == 0:
         return 0.0
-    check_positive("sigma", sigma, "Pa")
     return 10.0 ** ((math.log10(sigma) - 1.4303) / 1.4354)
 
 

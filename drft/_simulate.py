@@ -11,34 +11,54 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._errors import ParameterError
+from ._errors import ParameterError, check_positive
 from ._model import Impactor, Medium, SolverSettings
-from ._outcome import OutcomeThresholds, classify
+from ._observe import N_OBS, Observables, initial_observations, observables_si
+from ._outcome import OutcomeThresholds, classify, classify_observed
 from ._presets import resolve_gravity
-from ._solver import STATUS, Coefficients, coefficients, initial_state, make_solver
+from ._solver import (
+    STATUS,
+    Coefficients,
+    coefficients,
+    evaluate_dense,
+    initial_state,
+    make_pool_solver,
+    make_solver,
+)
 
-__all__ = ["Trajectory", "BatchResult", "simulate", "simulate_batch", "solver_for", "drft_contact", "classify_drft"]
+__all__ = ["Trajectory", "BatchResult", "simulate", "simulate_batch", "solver_for", "drft_contact", "classify_drft",
+           "MAX_ROWS"]
+
+#: Most rows `simulate` writes for a user time step.
+MAX_ROWS = 1_000_000
 
 
 @functools.lru_cache(maxsize=32)
-def solver_for(alpha_model: str | Callable, settings: SolverSettings):
-    """The jitted single-trajectory solver and its vmapped batch version (cached)."""
-    solve = make_solver(alpha_model, settings)
-    return solve, jax.jit(jax.vmap(solve))
+def solver_for(alpha_model: str | Callable, settings: SolverSettings, dense: bool = False,
+               stop_when_decided: bool = False, samples: bool = True):
+    """The jitted single-trajectory solver (`dense`) or its vmapped batch version (cached)."""
+    solve = make_solver(alpha_model, settings, dense=dense, stop_when_decided=stop_when_decided, samples=samples)
+    return solve if dense else jax.jit(jax.vmap(solve, in_axes=(0, 0, 0, None)))
 
 
 class Trajectory(eqx.Module):
     """One DRFT trajectory in SI units.
 
     Attributes:
-        t: times [s], from release (or first contact).
+        t: times [s], from release (or first contact) to the end; rows uniformly spaced
+            over the trajectory's own duration (or at a user time step), the last row the
+            terminal state.
         state: (N, 6) array of x [m], z [m] (centre, from the undisturbed surface), phi
             [rad, counter-clockwise], u, w [m/s], omega [rad/s, counter-clockwise].
         work: work done on the disc by the tractions up to each time [J/m] (negative).
-        status: `rest`, `escape`, `t_max` or `max_steps` (terminal condition).
+        status: `rest`, `escape`, `t_max`, `max_steps`, `decided` or `failed` (terminal
+            condition).
         n_steps: solver steps taken.
         radius: impactor radius [m]. g: gravity [m/s^2]. mass: per length [kg/m].
         outcome: `full-stop`, `roll-out`, `ricochet` or `unresolved`.
+        observables: first contact, deepest point, flights, crater exit, decision, from the
+            continuous solution (`drft.Observables`).
+        wetted: integral of the wetted leading arc length over time at each row [a sqrt(a/g)].
     """
 
     t: np.ndarray
@@ -50,6 +70,8 @@ class Trajectory(eqx.Module):
     g: float
     mass: float
     outcome: str
+    observables: Observables
+    wetted: np.ndarray
 
     @property
     def t_end(self) -> float:
@@ -58,8 +80,14 @@ class Trajectory(eqx.Module):
 
     @property
     def max_depth(self) -> float:
-        """Deepest point of the disc below the surface over the trajectory [m] (>= 0)."""
-        return float(max(0.0, np.max(self.radius - self.state[:, 1])))
+        """Deepest point of the disc below the surface over the trajectory [m] (>= 0), exact
+        (the minimum of the continuous solution, not of the rows)."""
+        return self.observables.max_depth
+
+    @property
+    def x_contact(self) -> float:
+        """Centre x at first contact [m] (NaN: no contact)."""
+        return self.observables.x_contact
 
     @property
     def final(self) -> np.ndarray:
@@ -82,11 +110,26 @@ def drft_contact(state, wetted, radius: float) -> np.ndarray:
 
 
 def classify_drft(t, state, wetted, radius: float, g: float, status: str, thresholds: OutcomeThresholds) -> str:
-    """The shared classifier applied to a DRFT trajectory."""
+    """The shared sampled classifier applied to the rows of a DRFT trajectory (for
+    comparisons; DRFT outcomes come from `classify_observed` on the continuous solution)."""
     return classify(
         state[:, 0], state[:, 1] - radius, drft_contact(state, wetted, radius), state[:, 3], state[:, 4],
-        radius=radius, g=g, t=t, finished=status != "max_steps", thresholds=thresholds,
+        radius=radius, g=g, t=t, omega=state[:, 5], finished=status not in ("max_steps", "failed"),
+        thresholds=thresholds,
     )
+
+
+def _sample_times(t_end: float, n_rows: int, dt: float | None) -> np.ndarray:
+    if dt is None:
+        return np.linspace(0.0, t_end, n_rows)
+    if t_end / dt + 1 > MAX_ROWS:
+        raise ParameterError("dt", dt, f">= {t_end / (MAX_ROWS - 1):.3g} (at most {MAX_ROWS} rows for this trajectory)")
+    ts = np.arange(int(math.floor(t_end / dt)) + 1) * dt
+    if t_end - ts[-1] > 1e-9 * dt:
+        ts = np.append(ts, t_end)
+    else:
+        ts[-1] = t_end
+    return ts
 
 
 def simulate(
@@ -100,6 +143,8 @@ def simulate(
     drop_height: float = 0.02,
     settings: SolverSettings = SolverSettings(),
     thresholds: OutcomeThresholds = OutcomeThresholds(),
+    dt: float | None = None,
+    stop_when_decided: bool = False,
 ) -> Trajectory:
     """Integrate one oblique impact of the disc into the medium.
 
@@ -108,25 +153,40 @@ def simulate(
         speed: impact speed [m/s]; angle_deg: impact angle from the horizontal [deg].
         impactor, medium, settings, thresholds: model, numerics and classifier parameters.
         start: `release` (lowest point `drop_height` [m] above the surface) or `contact`.
+        dt: output time step [s]; None: `settings.n_save` rows spread uniformly over the
+            trajectory's own duration. Either way the first row is the initial state and
+            the last the terminal state; rows are evaluated on the solver's dense output.
+        stop_when_decided: end the trajectory as soon as its outcome is certain (as sweeps
+            do); by default it runs to rest, escape or t_max.
 
     Returns:
-        The trajectory, with its outcome.
+        The trajectory, with its outcome and continuous observables.
 
     Raises:
         ParameterError: a parameter is out of range.
     """
     g = resolve_gravity(gravity)
+    if dt is not None:
+        dt = check_positive("dt", dt, "s")
     y0 = initial_state(impactor, g, speed, angle_deg, start=start, drop_height=drop_height)
     k = coefficients(impactor, medium, g)
-    solve, _ = solver_for(medium.alpha_model, settings)
-    ts, ys, status, n = solve(jnp.asarray(y0), k)
-    t, state, work, wetted = _to_si(ts, ys, impactor.radius, g)
+    solve = solver_for(medium.alpha_model, settings, True, bool(stop_when_decided))
+    t_end, y_end, status, n, obs, interp = solve(jnp.asarray(y0), jnp.asarray(initial_observations(y0)), k,
+                                                 jnp.asarray(thresholds.as_array()))
+    a = impactor.radius
+    tu = math.sqrt(a / g)
     stat = STATUS[int(status)]
+    y_end = np.asarray(y_end)
+    ts = _sample_times(float(t_end), settings.n_save, None if dt is None else dt / tu)
+    ys = evaluate_dense(interp, ts)
+    ys[-1] = y_end
+    ys[0] = y0
+    t, state, work, wetted = _to_si(ts, ys, a, g)
     mass = impactor.mass
     return Trajectory(
-        t=t, state=state, work=work * mass * g * impactor.radius, status=stat, n_steps=int(n),
-        radius=impactor.radius, g=g, mass=mass,
-        outcome=classify_drft(t, state, wetted, impactor.radius, g, stat, thresholds),
+        t=t, state=state, work=work * mass * g * a, status=stat, n_steps=int(n), radius=a, g=g, mass=mass,
+        outcome=classify_observed(obs, stat, y_end, thresholds), observables=observables_si(obs, a, g),
+        wetted=wetted,
     )
 
 
@@ -134,16 +194,25 @@ class BatchResult(eqx.Module):
     """Dimensionless results of a batch (lengths / a, time / sqrt(a/g)), in input order.
 
     Attributes:
-        ts: (B, n_save + 1) times, NaN-padded after each trajectory's end.
-        ys: (B, n_save + 1, 8) states (x, z, phi, u, w, omega, work, wetted), NaN-padded.
+        ts: (B, n_save + 1) times of linspace(0, t_max, n_save) up to each trajectory's end,
+            then its terminal time, then NaN padding ((B, 2): 0 and the end, without samples).
+        ys: (B, n_save + 1, 8) states (x, z, phi, u, w, omega, work, wetted), alike.
         status: (B,) terminal status codes (see `drft.STATUS`).
         n_steps: (B,) solver steps.
+        obs: (B, N_OBS) latched continuous observables at the end (`drft._observe`).
     """
 
     ts: np.ndarray
     ys: np.ndarray
     status: np.ndarray
     n_steps: np.ndarray
+    obs: np.ndarray
+
+    @property
+    def final(self) -> np.ndarray:
+        """(B, 8) terminal states."""
+        n = np.sum(np.isfinite(self.ts), axis=1) - 1
+        return self.ys[np.arange(len(n)), n]
 
 
 def simulate_batch(
@@ -152,20 +221,26 @@ def simulate_batch(
     *,
     alpha_model: str | Callable = "li2013",
     settings: SolverSettings = SolverSettings(),
+    thresholds: OutcomeThresholds = OutcomeThresholds(),
+    stop_when_decided: bool = False,
+    samples: bool = True,
     chunk: int = 128,
     order: Sequence[int] | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> BatchResult:
     """Integrate many dimensionless trajectories with jit + vmap, in chunks.
 
-    A vmapped batch runs until its slowest member ends, so trajectories are grouped into
-    chunks of similar expected duration: `order` (default: by initial speed, which sets
-    the duration) decides who shares a chunk. Every chunk has the same shape, so it
+    Trajectories are grouped by `order` (default: by impact speed, which sets the
+    duration) decides who shares a chunk. Every chunk has the same shape, so it
     compiles once.
 
     Arguments:
         y0: (B, 8) dimensionless initial states (`drft.initial_state`).
         k: `Coefficients` with arrays of shape (B,).
+        thresholds: the classifier's thresholds (latched observables and decisions).
+        stop_when_decided: stop each trajectory once its outcome is certain.
+        samples: save the samples of linspace(0, t_max, n_save); False: only the initial
+            and terminal states (`ts`, `ys` of width 2), which is faster.
         chunk: trajectories per vmapped call.
         progress: called with (done, total) after each chunk.
     """
@@ -178,13 +253,19 @@ def simulate_batch(
     ka = np.broadcast_to(np.asarray(k.k_alpha, float), (b,))
     kl = np.broadcast_to(np.asarray(k.k_lam, float), (b,))
     kc = np.broadcast_to(np.asarray(k.k_coh, float), (b,))
+    o0 = np.stack([initial_observations(y) for y in y0])
     if order is None:
         order = np.argsort(np.hypot(y0[:, 3], y0[:, 4]), kind="stable")
     order = np.asarray(order)
-    _, batched = solver_for(alpha_model, settings)
-    n_out = settings.n_save + 1
+    thr = jnp.asarray(thresholds.as_array())
+    if not samples:
+        return _pool_batch(y0, o0, (ka, kl, kc), order, alpha_model, settings, thr, stop_when_decided, chunk,
+                           progress)
+    batched = solver_for(alpha_model, settings, False, bool(stop_when_decided), bool(samples))
+    n_out = settings.n_save + 1 if samples else 2
     ts = np.full((b, n_out), np.nan)
     ys = np.full((b, n_out, 8), np.nan)
+    obs = np.full((b, N_OBS), np.nan)
     status = np.zeros(b, dtype=int)
     steps = np.zeros(b, dtype=int)
     size = min(chunk, b)
@@ -192,12 +273,35 @@ def simulate_batch(
         idx = order[start : start + size]
         pad = np.concatenate([idx, np.full(size - len(idx), idx[-1])])
         kk = Coefficients(jnp.asarray(ka[pad]), jnp.asarray(kl[pad]), jnp.asarray(kc[pad]))
-        out = batched(jnp.asarray(y0[pad]), kk)
+        out = batched(jnp.asarray(y0[pad]), jnp.asarray(o0[pad]), kk, thr)
         n = len(idx)
         ts[idx], ys[idx] = np.asarray(out[0])[:n], np.asarray(out[1])[:n]
         status[idx], steps[idx] = np.asarray(out[2])[:n], np.asarray(out[3])[:n]
+        obs[idx] = np.asarray(out[4])[:n]
         if progress is not None:
             progress(min(start + size, b), b)
-    return BatchResult(ts=ts, ys=ys, status=status, n_steps=steps)
+    return BatchResult(ts=ts, ys=ys, status=status, n_steps=steps, obs=obs)
 
 
+@functools.lru_cache(maxsize=32)
+def pool_solver_for(alpha_model: str | Callable, settings: SolverSettings, stop_when_decided: bool, width: int):
+    """The jitted refilling batch solver (`drft._solver.make_pool_solver`), cached."""
+    return make_pool_solver(alpha_model, settings, stop_when_decided=stop_when_decided, width=width)
+
+
+def _pool_batch(y0, o0, ks, order, alpha_model, settings, thr, stop_when_decided, width, progress) -> BatchResult:
+    """`simulate_batch` without samples: one call of the refilling solver, rows in `order`."""
+    b = len(y0)
+    # Padded to a power of two (at least 256 rows) so that few shapes compile.
+    size = max(256, 1 << (b - 1).bit_length())
+    pad = np.concatenate([order, np.full(size - b, order[-1])])
+    solve = pool_solver_for(alpha_model, settings, bool(stop_when_decided), int(width))
+    kk = Coefficients(*(jnp.asarray(q[pad]) for q in ks))
+    t_end, y_end, status, steps, obs = (np.asarray(q)[:b] for q in solve(jnp.asarray(y0[pad]), jnp.asarray(o0[pad]),
+                                                                           kk, thr, jnp.asarray(b, jnp.int32)))
+    inv = np.empty(b, dtype=int)
+    inv[order] = np.arange(b)
+    if progress is not None:
+        progress(b, b)
+    return BatchResult(ts=np.stack([np.zeros(b), t_end[inv]], axis=1), ys=np.stack([y0, y_end[inv]], axis=1),
+                       status=status[inv].astype(int), n_steps=steps[inv].astype(int), obs=obs[inv])

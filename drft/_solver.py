@@ -24,10 +24,12 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optimistix as optx
 
 from ._alpha import LI2013_COEFFICIENTS
 from ._errors import ParameterError, check_positive, check_range
 from ._model import Impactor, Medium, SolverSettings
+from ._observe import DECIDED, observe_step
 from ._presets import EARTH_GRAVITY
 
 __all__ = [
@@ -36,11 +38,17 @@ __all__ = [
     "coefficients",
     "initial_state",
     "tractions",
+    "vector_field",
     "make_solver",
+    "make_pool_solver",
+    "evaluate_dense",
 ]
 
-#: Terminal status codes of a trajectory.
-STATUS = {0: "rest", 1: "escape", 2: "t_max", 3: "max_steps"}
+#: Terminal status codes of a trajectory (`decided`: stopped once the outcome was certain,
+#: sweeps only; `failed`: the solution became non-finite).
+STATUS = {0: "rest", 1: "escape", 2: "t_max", 3: "max_steps", 4: "decided", 5: "failed"}
+#: First trial step of every solve [sqrt(a/g)] (the PID controller adapts it at once).
+DT0 = 0.01
 
 
 class Coefficients(eqx.Module):
@@ -206,58 +214,269 @@ def tractions(y, k: Coefficients, alpha_model: str | Callable, n_gauss: int, coh
     return fx, fz, torque, power, jnp.sum(wts)
 
 
-def make_solver(alpha_model: str | Callable, settings: SolverSettings):
-    """A jitted `solve(y0, k) -> (ts, ys, status, n_steps)` for one dimensionless trajectory.
+def vector_field(y, k: Coefficients, alpha_model: str | Callable, n_gauss: int, cohesion_depth: float = 0.0):
+    """The equations of motion: d/dt of the dimensionless state (x, z, phi, u, w, omega, work, wetted).
 
-    `ts` has n_save + 1 entries: the saved times up to the end, the terminal time, then NaN
-    padding (`ys`, shape (n_save + 1, 8), alike); vmap it for batches.
+    The one vector field of drft: the solver, sweeps and `analysis.calibration` all use it.
+    Gravity is -1 on w (units of g), the disc's moment of inertia is m a^2 / 2 (so the
+    angular acceleration is twice the torque over m g a), `work` integrates the traction
+    power and `wetted` the wetted leading arc length (`tractions`).
+
+    Arguments:
+        y: the state (8,) (or its first 6 entries and anything after).
+        k: the dimensionless groups; alpha_model, n_gauss, cohesion_depth: see `tractions`.
+
+    Returns:
+        The (8,) derivative.
+    """
+    fx, fz, torque, power, wet = tractions(y, k, alpha_model, n_gauss, cohesion_depth)
+    return jnp.stack([y[3], y[4], y[5], fx, fz - 1.0, 2.0 * torque, power, wet])
+
+
+class _ObservedTsit5(diffrax.Tsit5):
+    """Tsit5 whose accepted steps also update the latched observables (`drft._observe`).
+
+    The state is a pair (physical state (8,), latched vector (N_OBS,)); the latched part
+    has zero derivative, and its entry in the error estimate is zero (the controller's
+    norm ignores it as well).
+    """
+
+    def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
+        y1, y_error, dense_info, solver_state, result = super().step(terms, t0, t1, y0, args, solver_state,
+                                                                     made_jump)
+        o1 = observe_step(t0, t1, y0[0], y1[0], dense_info["k"][0], y0[1], args[1])
+        return (y1[0], o1), (y_error[0], jnp.zeros_like(o1)), dense_info, solver_state, result
+
+
+def _physical_norm(tree):
+    return optx.rms_norm(tree[0])
+
+
+def make_solver(alpha_model: str | Callable, settings: SolverSettings, *, dense: bool = False,
+                stop_when_decided: bool = False, samples: bool = True):
+    """A jitted solver for one dimensionless trajectory (vmap it for batches).
+
+    `solve(y0, obs0, k, thr)`: `y0` the (8,) initial state, `obs0` its latched vector
+    (`drft._observe.initial_observations`), `k` the `Coefficients`, `thr` the classifier's
+    thresholds as an array (crater_length, airborne_height, surface_tolerance, trapped).
+
+    Returns, with `dense=False`: `(ts, ys, status, n_steps, obs)`: `ts` has n_save + 1
+    entries, the saved times of linspace(0, t_max, n_save) up to the end, then the terminal
+    time, then NaN padding (`ys`, shape (n_save + 1, 8), alike); `obs` the latched vector at
+    the end (`samples=False`: no grid, `ts` = (0, t_end), `ys` the initial and terminal
+    states). With `dense=True`: `(t_end, y_end, status, n_steps, obs, interpolation)`, the
+    last a diffrax dense interpolation of the whole trajectory (evaluate it with
+    `evaluate_dense`).
+
+    `stop_when_decided` adds a terminal event as soon as the latched classifier has
+    decided the outcome (status `decided`); otherwise trajectories end at rest, escape
+    (airborne above `escape_height`, rising, outcome decided), t_max or the step limit.
     """
     n_gauss = settings.n_gauss
     h_c = settings.cohesion_depth
 
-    def field(t, y, k):
-        fx, fz, torque, power, wet = tractions(y, k, alpha_model, n_gauss, h_c)
-        return jnp.stack([y[3], y[4], y[5], fx, fz - 1.0, 2.0 * torque, power, wet])
+    def field(t, y, args):
+        return vector_field(y[0], args[0], alpha_model, n_gauss, h_c), jnp.zeros_like(y[1])
 
-    def at_rest(t, y, k, **_):
-        return (y[3] ** 2 + y[4] ** 2 < settings.rest_speed**2) & (y[1] < 1.0)
+    def at_rest(t, y, args, **_):
+        p = y[0]
+        return (p[3] ** 2 + p[4] ** 2 < settings.rest_speed**2) & (p[1] < 1.0)
 
-    def escaped(t, y, k, **_):
-        return (y[1] - 1.0 > settings.escape_height) & (y[4] > 0)
+    def escaped(t, y, args, **_):
+        p = y[0]
+        return (p[1] - 1.0 > settings.escape_height) & (p[4] > 0) & (y[1][DECIDED] != 0)
 
-    ts = jnp.linspace(0.0, settings.t_max, settings.n_save)
+    def decided(t, y, args, **_):
+        return y[1][DECIDED] != 0
+
+    grid = jnp.linspace(0.0, settings.t_max, settings.n_save)
     term = diffrax.ODETerm(field)
-    solver = diffrax.Tsit5()
-    controller = diffrax.PIDController(rtol=settings.rtol, atol=settings.atol)
-    event = diffrax.Event((at_rest, escaped))
+    solver = _ObservedTsit5()
+    controller = diffrax.PIDController(rtol=settings.rtol, atol=settings.atol, norm=_physical_norm)
+    conds = (at_rest, escaped, decided) if stop_when_decided else (at_rest, escaped)
+    event = diffrax.Event(conds)
+    if dense:
+        saveat = diffrax.SaveAt(t1=True, dense=True)
+    elif not samples:
+        saveat = diffrax.SaveAt(t1=True)
+    else:
+        saveat = diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=grid, fn=lambda t, y, args: y[0]),
+                                      diffrax.SubSaveAt(t1=True)])
 
-    @jax.jit
-    def solve(y0, k):
+    def _solve(y0, obs0, k, thr):
         sol = diffrax.diffeqsolve(
-            term,
-            solver,
-            0.0,
-            settings.t_max,
-            0.01,
-            y0,
-            args=k,
-            saveat=diffrax.SaveAt(ts=ts, t1=True),
-            stepsize_controller=controller,
-            event=event,
-            max_steps=settings.max_steps,
-            throw=False,
+            term, solver, 0.0, settings.t_max, DT0, (y0, obs0), args=(k, thr), saveat=saveat,
+            stepsize_controller=controller, event=event, max_steps=settings.max_steps, throw=False,
         )
-        rest, esc = sol.event_mask
+        mask = sol.event_mask
+        rest, esc = mask[0], mask[1]
+        dec = mask[2] if stop_when_decided else False
         failed = sol.result == diffrax.RESULTS.max_steps_reached
-        status = jnp.where(failed, 3, jnp.where(rest, 0, jnp.where(esc, 1, 2)))
-        # diffrax puts the terminal state right after the last saved time and pads with
-        # inf; keep that layout (it is exact at the end) with NaN padding.
-        finite = jnp.isfinite(sol.ts)
-        return (
-            jnp.where(finite, sol.ts, jnp.nan),
-            jnp.where(finite[:, None], sol.ys, jnp.nan),
-            status,
-            sol.stats["num_steps"],
-        )
+        if dense or not samples:
+            t_end, (y_end, obs) = sol.ts[-1], (sol.ys[0][-1], sol.ys[1][-1])
+        else:
+            (ts, ys), (t_fin, (y_fin, o_fin)) = (sol.ts[0], sol.ys[0]), (sol.ts[1], sol.ys[1])
+            t_end, y_end, obs = t_fin[-1], y_fin[-1], o_fin[-1]
+        broken = ~jnp.all(jnp.isfinite(y_end))
+        status = jnp.where(broken, 5, jnp.where(failed, 3, jnp.where(rest, 0, jnp.where(
+            esc, 1, jnp.where(dec, 4, 2)))))
+        if dense:
+            return t_end, y_end, status, sol.stats["num_steps"], obs, sol.interpolation
+        if not samples:
+            return jnp.stack([0.0, t_end]), jnp.stack([y0, y_end]), status, sol.stats["num_steps"], obs
+        # The saved grid up to the end, then the terminal state, then NaN padding.
+        finite = jnp.isfinite(ts)
+        n = jnp.sum(finite)
+        ts_out = jnp.concatenate([jnp.where(finite, ts, jnp.nan), jnp.full(1, jnp.nan)]).at[n].set(t_end)
+        ys_out = jnp.concatenate([jnp.where(finite[:, None], ys, jnp.nan), jnp.full((1, 8), jnp.nan)])
+        ys_out = ys_out.at[n].set(y_end)
+        return ts_out, ys_out, status, sol.stats["num_steps"], obs
 
-    return solve
+    return jax.jit(_solve)
+
+
+def _events(settings: SolverSettings, stop_when_decided: bool):
+    """The terminal conditions (rest, escape[, decided]) on the state pair (y, latched)."""
+
+    def at_rest(t, y, args, **_):
+        p = y[0]
+        return (p[3] ** 2 + p[4] ** 2 < settings.rest_speed**2) & (p[1] < 1.0)
+
+    def escaped(t, y, args, **_):
+        p = y[0]
+        return (p[1] - 1.0 > settings.escape_height) & (p[4] > 0) & (y[1][DECIDED] != 0)
+
+    def decided(t, y, args, **_):
+        return y[1][DECIDED] != 0
+
+    return (at_rest, escaped, decided) if stop_when_decided else (at_rest, escaped)
+
+
+def _status(broken, out_of_steps, mask, stop_when_decided: bool):
+    """The status code (`STATUS`) from the end of a solve: failed > max_steps > events > t_max."""
+    rest, esc = mask[0], mask[1]
+    dec = mask[2] if stop_when_decided else False
+    return jnp.where(broken, 5, jnp.where(out_of_steps, 3, jnp.where(rest, 0, jnp.where(
+        esc, 1, jnp.where(dec, 4, 2)))))
+
+
+def make_pool_solver(alpha_model: str | Callable, settings: SolverSettings, *, stop_when_decided: bool = False,
+                     width: int = 64):
+    """A jitted solver for a whole batch of trajectories, without samples (end states only).
+
+    `solve(y0, obs0, k, thr, n)`: `y0` (B, 8) initial states, `obs0` (B, N_OBS) latched
+    vectors, `k` `Coefficients` of shape (B,), `thr` as for `make_solver`, `n` how many of
+    the B rows are real (the rest is padding, never integrated). Returns `(t_end (B,),
+    y_end (B, 8), status (B,), n_steps (B,), obs (B, N_OBS))`, the same as `make_solver`'s
+    `samples=False` solver would give each row.
+
+    `width` slots step together (vectorised); whenever a slot's trajectory ends, the slot
+    takes the next row of the queue (rows in order), so no slot waits for a slower
+    companion except in the final drain: put the longest trajectories first. Each slot
+    runs exactly the steps `diffrax.diffeqsolve` runs (same Tsit5 step, PID controller,
+    clipping to t_max, events after every step, step limit), so the results equal the
+    chunked solver's.
+    """
+    n_gauss = settings.n_gauss
+    h_c = settings.cohesion_depth
+    t1 = settings.t_max
+    t1_floor = t1
+    for _ in range(100):  # as diffrax: within 100 ULP of t_max is t_max
+        t1_floor = float(np.nextafter(t1_floor, -np.inf))
+
+    def field(t, y, args):
+        return vector_field(y[0], args[0], alpha_model, n_gauss, h_c), jnp.zeros_like(y[1])
+
+    term = diffrax.ODETerm(field)
+    solver = _ObservedTsit5()
+    controller = diffrax.PIDController(rtol=settings.rtol, atol=settings.atol, norm=_physical_norm)
+    conds = _events(settings, stop_when_decided)
+    error_order = solver.error_order(term)
+
+    def one_step(slot, k, thr):
+        tprev, tnext, y, fsal, steps = slot
+        args = (k, thr)
+        y1, y_err, _, fsal1, _ = solver.step(term, tprev, tnext, y, args, fsal, False)
+        y_err = jax.tree_util.tree_map(lambda e: jnp.where(jnp.isnan(e), jnp.inf, e), y_err)
+        keep, tp, tn, _, _, _ = controller.adapt_step_size(tprev, tnext, y, y1, args, y_err, error_order,
+                                                            (jnp.ones(()), jnp.ones(()), False))
+        tp = jnp.minimum(tp, t1)
+        tn = jnp.where(tn > t1_floor, jnp.where(keep, t1, tp + 0.5 * (t1 - tp)), tn)
+        y1 = jax.tree_util.tree_map(lambda a, b: jnp.where(keep, a, b), y1, y)
+        fsal1 = jax.tree_util.tree_map(lambda a, b: jnp.where(keep, a, b), fsal1, fsal)
+        steps = steps + 1
+        mask = [c(tp, y1, args) for c in conds]
+        had = False
+        for i, m in enumerate(mask):  # the first condition that holds names the event
+            mask[i] = m & ~had
+            had = had | m
+        broken = ~jnp.all(jnp.isfinite(y1[0]))
+        out_of_steps = steps >= settings.max_steps
+        done = had | broken | (tp >= t1) | out_of_steps
+        status = _status(broken, out_of_steps & ~had & (tp < t1), mask, stop_when_decided)
+        return (tp, tn, y1, fsal1, steps), done, status
+
+    step_all = jax.vmap(one_step, in_axes=(0, 0, None))
+
+    def fresh(rows, y0, obs0, valid):
+        """Slot states for queue `rows` (first step of a solve, as `diffeqsolve` starts it)."""
+        w = rows.shape[0]
+        yy = (y0[rows], obs0[rows])
+        fsal = (jnp.ones(w, bool), jax.tree_util.tree_map(jnp.zeros_like, yy))
+        return (jnp.zeros(w), jnp.full(w, DT0), yy, fsal, jnp.zeros(w, jnp.int32)), jnp.where(valid, rows, -1)
+
+    def _solve(y0, obs0, k, thr, n):
+        b = y0.shape[0]
+        w = min(width, b)
+        first = jnp.arange(w)
+        slots, idx = fresh(first, y0, obs0, first < n)
+        out = (jnp.full(b, jnp.nan), jnp.full((b, 8), jnp.nan), jnp.full(b, 5, jnp.int32), jnp.zeros(b, jnp.int32),
+               jnp.full(obs0.shape, jnp.nan))
+
+        def cond(carry):
+            return jnp.any(carry[1] >= 0)
+
+        def body(carry):
+            slots, idx, nxt, out = carry
+            kk = jax.tree_util.tree_map(lambda a: a[jnp.maximum(idx, 0)], k)
+            slots, done, status = step_all(slots, kk, thr)
+            done = done & (idx >= 0)
+            return jax.lax.cond(jnp.any(done), refill, lambda *a: a[:4], slots, idx, nxt, out, done, status)
+
+        def refill(slots, idx, nxt, out, done, status):
+            """Write the finished slots' results, give them the next rows of the queue."""
+            tgt = jnp.where(done, idx, b)  # out of range: dropped
+            tp, _, (yy, oo), _, steps = slots
+            out = (out[0].at[tgt].set(tp, mode="drop"), out[1].at[tgt].set(yy, mode="drop"),
+                   out[2].at[tgt].set(status.astype(jnp.int32), mode="drop"),
+                   out[3].at[tgt].set(steps, mode="drop"), out[4].at[tgt].set(oo, mode="drop"))
+            rank = jnp.cumsum(done, dtype=jnp.int32) - 1
+            rows = jnp.where(done, nxt + rank, 0)
+            valid = done & (rows < n)
+            new, new_idx = fresh(jnp.minimum(rows, b - 1), y0, obs0, valid)
+            slots = jax.tree_util.tree_map(
+                lambda a, c: jnp.where(done.reshape((-1,) + (1,) * (a.ndim - 1)), c, a), slots, new)
+            idx = jnp.where(done, new_idx, idx)
+            return slots, idx, nxt + jnp.sum(done, dtype=jnp.int32), out
+
+        _, _, _, out = jax.lax.while_loop(cond, body, (slots, idx, jnp.asarray(w, jnp.int32), out))
+        return out
+
+    return jax.jit(_solve)
+
+
+@jax.jit
+def _evaluate(interpolation, ts):
+    return jax.vmap(lambda t: interpolation.evaluate(t)[0])(ts)
+
+
+def evaluate_dense(interpolation, ts) -> np.ndarray:
+    """The physical state (len(ts), 8) of a dense solution at times `ts` (dimensionless).
+
+    The times are padded to a power of two (at least 512) so that few shapes compile.
+    """
+    ts = np.asarray(ts, dtype=float)
+    n = len(ts)
+    size = max(512, 1 << max(0, (n - 1).bit_length()))
+    pad = np.concatenate([ts, np.full(size - n, ts[-1] if n else 0.0)])
+    return np.array(_evaluate(interpolation, jnp.asarray(pad)))[:n]

@@ -20,8 +20,11 @@ def test_simulate_json_and_csv(tmp_path, capsys):
     assert list(df.columns) == ["t", "x", "z", "phi", "u", "w", "omega"]
     assert df["t"].iloc[0] == 0.0
     assert df["z"].iloc[0] == pytest.approx(drft.IMPACTOR_RADIUS + 0.02)
-    assert info["max_depth"] == pytest.approx(max(0.0, (drft.IMPACTOR_RADIUS - df["z"]).max()), rel=1e-9)
+    # The exact deepest point: never above the rows' deepest, and close to it with 401 rows.
+    sampled = max(0.0, (drft.IMPACTOR_RADIUS - df["z"]).max())
+    assert sampled <= info["max_depth"] <= sampled + 0.02 * drft.IMPACTOR_RADIUS
     assert info["t_end"] == pytest.approx(df["t"].iloc[-1])
+    assert len(df) == info["rows"] >= 300 and info["classifier"] == drft.CLASSIFIER_VERSION
     units = json.loads((tmp_path / "traj.csv.units.json").read_text())
     assert units["t"] == "s" and units["omega"] == "rad/s"
 
@@ -180,4 +183,46 @@ def test_fit_plate_cli(tmp_path, capsys):
     f = json.loads(capsys.readouterr().out)
     assert f["lambda"] == pytest.approx(0.9, rel=1e-3)
     assert main(["fit", "plate", str(tmp_path / "nope.csv"), str(tmp_path / "recs.csv")]) == 2
+    assert "nope.csv" in capsys.readouterr().err
+
+
+def test_simulate_dt_and_plot(tmp_path, capsys):
+    out, fig = tmp_path / "t.csv", tmp_path / "t.svg"
+    assert main(["simulate", "--gravity", "moon", "--speed", "1.628", "--angle", "35", "--alpha-model", "normal",
+                 "--zeta", "3.36e6", "--dt", "0.002", "--out", str(out), "--plot", str(fig), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    df = pd.read_csv(out)
+    assert np.allclose(np.diff(df["t"])[:-1], 0.002) and df["t"].iloc[-1] == pytest.approx(info["t_end"])
+    assert fig.exists() and fig.read_text().startswith("<?xml")
+    assert main(["simulate", "--speed", "1", "--angle", "30", "--dt", "-1"]) == 2
+    assert "dt = -1.0" in capsys.readouterr().err
+
+
+def test_sweep_any_grid(tmp_path, capsys):
+    out = tmp_path / "g.csv"
+    assert main(["sweep", "--gravity", "earth", "bennu", "--froude", "5", "12", "--angles", "25", "60",
+                 "--out", str(out), "--no-progress"]) == 0
+    df = pd.read_csv(out)
+    assert len(df) == 8 and np.allclose(sorted(df["froude"].unique()), [5.0, 12.0])
+    assert set(df["angle_deg"]) == {25.0, 60.0}
+    out2 = tmp_path / "s.csv"
+    assert main(["sweep", "--gravity", "moon", "--speeds", "2", "--angles", "40", "--out", str(out2),
+                 "--no-progress", "--full"]) == 0
+    df2 = pd.read_csv(out2)
+    assert df2["speed"].iloc[0] == pytest.approx(drft.froude_scaled_speed(2.0, drft.GRAVITY["moon"]))
+    assert df2["status"].iloc[0] != "decided"
+    assert main(["sweep", "--froude", "5", "--angles", "95", "--out", str(out2)]) == 2
+    assert "angle_deg = 95.0" in capsys.readouterr().err
+
+
+def test_contours_of_own_cases_and_csv(tmp_path, capsys):
+    csv = tmp_path / "a.csv"
+    assert main(["simulate", "--froude", "8", "--angle", "30", "--out", str(csv)]) == 0
+    capsys.readouterr()
+    assert main(["contours", "--out", str(tmp_path / "c"), "--format", "svg", "--gravity", "earth", "moon",
+                 "--froude", "6", "--angles", "30", "--bond", "inf", "--csv", str(csv), "--si"]) == 0
+    assert (tmp_path / "c" / "trajectories.svg").exists()
+    table = pd.read_csv(tmp_path / "c" / "trajectories.csv")
+    assert table["label"].nunique() == 3 and "a.csv" in set(table["label"])
+    assert main(["contours", "--out", str(tmp_path / "d"), "--csv", str(tmp_path / "nope.csv")]) == 2
     assert "nope.csv" in capsys.readouterr().err

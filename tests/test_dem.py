@@ -323,3 +323,49 @@ def test_damaged_stage_record_counts_as_missing(tiny, tmp_path):
     (copy / earth.path.name / "stage.json").write_text('{"kind": "settle", "ke')  # truncated
     with lookup_only(), pytest.raises(StageMissing, match="damaged stage.json"):
         dem.settle_bed(bed, num, g=9.81, root=copy)
+
+
+def test_paper_map_protocol_and_plan(tiny):
+    assert sum(1 for p in dem.PAPER_MAP_PLANS for _ in p.cases()) == 3 * 4 * 13 * 11 * 3
+    assert {p.gamma_s for p in dem.PAPER_MAP_PLANS} == set(drft.PAPER_GAMMA_S)
+    root, bed, num, earth = tiny
+    plan = _tiny_map_plan(bed, num)
+    assert dem.run_map([plan], root=root, log=lambda s: None) == []
+    table = dem.plan_map([plan], root=root)
+    row = table.iloc[0]
+    assert (row["impacts"], row["cached"], row["core_hours"]) == (2, 2, 0.0)
+    # Measured: the cost model rests on the cache's impacts, each recording its steps.
+    cost, fraction, n = dem.measured_cost(root)
+    assert n >= 2 and 0 < fraction <= 1 and 1e-9 < cost < 1e-4
+    more = dem.MapPlan(reference=plan.reference, gravities=("earth",), speeds_earth=(1.5,), angles_deg=(30.0,),
+                       locations=(0.3, 0.7), t_max=0.6)
+    row = dem.plan_map([more], root=root).iloc[0]
+    assert (row["impacts"], row["cached"]) == (2, 1) and row["core_hours"] > 0
+    with pytest.raises(drft.ParameterError, match="locations"):
+        dem.MapPlan(locations=(1.2,))
+
+
+def test_export_records_groups_rest_arms_and_control_divergence(tiny, tmp_path):
+    root, bed, num, earth = tiny
+    plan = dem.ReferencePlan(bed=bed, numerics=num, t_max=0.3, tensile=(), plates=(), lengths=())
+    only = ("control earth bennu-gamma 0.0", "control bennu bennu-gamma 0.0", "impact earth bennu-gamma 0.0 loc 0.3")
+    assert [label for label, _ in dem.plan_tasks(plan, only)] == [
+        "control earth bennu-gamma 0.0 loc 0.3", "control bennu bennu-gamma 0.0 loc 0.3",
+        "impact earth bennu-gamma 0.0 loc 0.3"]
+    assert dem.run_reference(plan, root=root, only=only, log=lambda s: None) == []
+    prov = dem.export_reference(plan, root=root, out=tmp_path / "data", replace=True)
+    ref = dem.load_reference(tmp_path / "data")
+    runs = ref["impact_runs"]
+    assert sorted(runs["arm"]) == ["null-control", "null-control", "paper"]
+    control = runs[runs["arm"] == "null-control"].set_index("gravity")
+    # The control keeps every group: Pi_E and Pi_eta equal at Earth and Bennu, L = 1 m.
+    assert control.loc["bennu", "pi_e"] == pytest.approx(control.loc["earth", "pi_e"], rel=1e-12)
+    assert control.loc["bennu", "pi_eta"] == pytest.approx(control.loc["earth", "pi_eta"], rel=1e-12)
+    assert (runs["length"] == 1.0).all() and runs["bond_dem"].isna().all()
+    beds = ref["beds"]
+    assert beds["at_rest"].all() and (beds["rest_rms_max"] <= beds["rest_limit"]).all()
+    div = pd.read_csv(tmp_path / "data" / "control_divergence.csv")
+    assert set(div["gravity"]) == {"bennu"} and div["max_difference"].max() < 1e-6
+    assert prov["classifier"] == drft.CLASSIFIER_VERSION and "out_of_plane_length" in prov
+    text = (tmp_path / "data" / "provenance.json").read_text()
+    json.loads(text, parse_constant=lambda c: (_ for _ in ()).throw(ValueError(c)))  # strict JSON

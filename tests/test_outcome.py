@@ -85,3 +85,64 @@ def test_nan_padding_is_ignored():
 def test_thresholds_are_validated():
     with pytest.raises(drft.ParameterError, match="crater_length"):
         drft.OutcomeThresholds(crater_length=0.0)
+
+
+def test_ploughing_on_buried_is_a_full_stop():
+    """Beyond the crater length but never back at the surface: it stays in its trench."""
+    x = np.r_[np.linspace(0, 8, 40), np.full(20, 8.0)]
+    bottom = np.full(60, -0.5)
+    assert run(x, bottom, np.ones(60, bool)) == "full-stop"
+    # Still moving at the end, but too slowly to lift its lowest point to the surface band
+    # (KE = 0.5 * 0.3^2 = 0.045 < 0.5 - 0.2): trapped, a full-stop by the named rule.
+    u = np.full(60, 0.3)
+    assert run(x, bottom, np.ones(60, bool), u=u) == "full-stop"
+    assert run(x, bottom, np.ones(60, bool), u=u, thresholds=drft.OutcomeThresholds(trapped=False)) == "unresolved"
+    # Fast enough to get out (KE = 2): still ploughing, unresolved.
+    assert run(x, bottom, np.ones(60, bool), u=np.full(60, 2.0)) == "unresolved"
+
+
+def test_roll_out_needs_the_surface():
+    x = np.linspace(0, 8, 60)
+    deep = np.full(60, -0.5)
+    rising = np.r_[deep[:40], np.linspace(-0.5, -0.1, 20)]
+    assert run(x, rising, np.ones(60, bool)) == "roll-out"
+    # The same path, at the surface only inside the crater: no roll-out.
+    back = np.r_[np.full(20, -0.1), deep[20:]]
+    assert run(x, back, np.ones(60, bool)) == "full-stop"
+    edge = drft.OutcomeThresholds().surface_tolerance
+    assert run(x, np.full(60, -edge + 1e-3), np.ones(60, bool)) == "roll-out"
+    assert run(x, np.full(60, -edge - 1e-3), np.ones(60, bool)) == "full-stop"
+
+
+def test_rising_through_the_exit_into_a_flight_is_a_ricochet():
+    """At the surface beyond the exit but on its way up (ballistic apex above the airborne
+    height): a take-off, not a roll-out."""
+    x = np.linspace(0, 10, 100)
+    bottom = np.r_[np.full(40, -0.3), np.linspace(-0.1, 3.0, 60)]
+    w = np.r_[np.zeros(40), np.full(60, 2.0)]
+    contact = bottom < 0
+    assert run(x, bottom, contact, w=w) == "ricochet"
+    # Rolling along the surface beyond the exit first, hopping later: a roll-out.
+    bottom2 = np.r_[np.full(40, -0.3), np.full(30, -0.1), np.linspace(0.0, 3.0, 30)]
+    w2 = np.r_[np.zeros(70), np.full(30, 2.0)]
+    assert run(x, bottom2, bottom2 < 0, w=w2) == "roll-out"
+
+
+def test_dem_cohesionless_earth_disagreement_case_is_a_full_stop():
+    """The paper: cohesionless, 20 deg, Fr 5.5, full-stop; the bundled DEM at both spots."""
+    import dem_reference as dem
+
+    ref = dem.load_reference(dem.DATA_DIR)
+    runs = ref["impact_runs"]
+    sel = runs[(runs["gravity"] == "earth") & np.isinf(runs["bond"].astype(float))]
+    assert len(sel) >= 2
+    traj = ref["impact_trajectories"]
+    for _, r in sel.iterrows():
+        t = traj[traj["run_id"] == r["run_id"]]
+        assert dem.impact_outcome(t, float(r["radius"]), float(r["g"])) == "full-stop"
+
+
+def test_classifier_version_and_tolerance_validation():
+    assert drft.CLASSIFIER_VERSION == "depth-aware-1"
+    with pytest.raises(drft.ParameterError, match="surface_tolerance"):
+        drft.OutcomeThresholds(surface_tolerance=0.6)

@@ -97,12 +97,20 @@ def test_vmap_equals_loop():
     k = drft.Coefficients(*(np.array([float(getattr(q, f)) for q in ks]) for f in ("k_alpha", "k_lam", "k_coh")))
     batch = drft.simulate_batch(y0, k, settings=settings, chunk=3)
     for i, (g, v, th) in enumerate(cases):
-        traj = drft.simulate(gravity=g, speed=v, angle_deg=th, medium=medium, settings=settings)
+        tu = math.sqrt(A / g)
+        # The batch saves linspace(0, t_max, n_save); simulate at that time step gives the same rows.
+        step = settings.t_max / (settings.n_save - 1) * tu
+        traj = drft.simulate(gravity=g, speed=v, angle_deg=th, medium=medium, settings=settings, dt=step)
         n = len(traj.t)
-        np.testing.assert_allclose(batch.ts[i, :n] * math.sqrt(A / g), traj.t, rtol=1e-9)
+        np.testing.assert_allclose(batch.ts[i, :n] * tu, traj.t, rtol=1e-9)
         np.testing.assert_allclose(batch.ys[i, :n, 1] * A, traj.state[:, 1], rtol=1e-8, atol=1e-12)
-        assert np.isnan(batch.ts[i, n:]).all()
+        # Then NaN padding (after a repeat of the terminal state when it falls on the grid, at t_max).
+        rest = batch.ts[i, n:] * tu
+        assert np.isnan(rest[1:]).all() and (np.isnan(rest[0]) or rest[0] == pytest.approx(traj.t_end))
         assert drft.STATUS[int(batch.status[i])] == traj.status
+        # The same latched observables.
+        assert batch.obs[i, 2] * A == pytest.approx(traj.x_contact, rel=1e-9)
+        assert max(0.0, (1 - batch.obs[i, 3]) * A) == pytest.approx(traj.max_depth, rel=1e-9, abs=1e-15)
 
 
 def test_quadrature_order_converges():

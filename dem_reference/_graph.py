@@ -1,0 +1,225 @@
+"""The stage graph of a DEM plan, and its execution: in this process, or on Dask.
+
+A plan (the reference, a map) is a set of `StageCall`s: a pipeline function, its
+arguments, and the call whose stage it starts from. Every stage is content-addressed in
+the cache (`_pipeline._stage`), so executing a call twice, here or on two workers at once,
+computes it at most twice and stores it once; a finished stage is never redone and a stage
+whose worker died leaves only a temporary folder, so it is redone.
+
+Executors:
+- `run_serial`: one stage at a time in this process (each LAMMPS run in a worker process,
+  with `Numerics.ranks` MPI ranks);
+- `run_dask`: the graph as Dask tasks with their real dependencies on any
+  `distributed.Client` (a `LocalCluster`, a running scheduler, or a dask-jobqueue cluster;
+  `make_client`). Dask reschedules the tasks of a worker that dies; nothing here retries.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ._engine import DemError
+from ._params import as_record, stable_hash
+from ._pipeline import Stage, StageMissing, cache_root
+
+__all__ = ["StageCall", "execute", "run_serial", "run_dask", "make_client", "jobqueue_cluster", "SCHEDULERS"]
+
+#: `--scheduler` values besides a `tcp://host:port` address.
+SCHEDULERS = ("serial", "local", "slurm", "pbs")
+
+Progress = Callable[[str, int, int], None]
+
+
+@dataclass(frozen=True, eq=False)
+class StageCall:
+    """One stage of a plan, not yet executed.
+
+    Attributes:
+        fn: the pipeline function (`settle_bed`, `change_gravity`, `add_cohesion`,
+            `similar_bed`, `run_impact`, `run_plate`, `run_tensile`).
+        parent: the call whose stage `fn` starts from (None for `settle_bed`).
+        args: positional arguments after the parent stage.
+        kwargs: keyword arguments (without `root` and `progress`, which the executor gives).
+    """
+
+    fn: Callable[..., Stage]
+    parent: StageCall | None
+    args: tuple = ()
+    kwargs: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def node_id(self) -> str:
+        """A stable name of the call: function, arguments and parent (a Dask key)."""
+        cached = self.__dict__.get("_node_id")
+        if cached is None:
+            record = {"fn": self.fn.__name__, "args": as_record(self.args), "kwargs": as_record(self.kwargs),
+                      "parent": self.parent.node_id if self.parent else None}
+            cached = f"{self.fn.__name__}-{stable_hash(record)}"
+            object.__setattr__(self, "_node_id", cached)
+        return cached
+
+    def chain(self) -> list[StageCall]:
+        """This call and its ancestors, oldest first."""
+        out, call = [], self
+        while call is not None:
+            out.append(call)
+            call = call.parent
+        return out[::-1]
+
+
+def execute(call: StageCall, parent: Stage | None, root: Path | None = None,
+            progress: Progress | None = None) -> Stage:
+    """Run (or find in the cache) one stage, given its parent's stage."""
+    kw = {**call.kwargs, "root": root, "progress": progress}
+    if call.parent is None:
+        return call.fn(*call.args, **kw)
+    return call.fn(parent, *call.args, **kw)
+
+
+def run_serial(call: StageCall, memo: dict[str, Any], root: Path | None = None,
+               progress: Progress | None = None) -> Stage:
+    """Execute a call and its ancestors in this process; `memo` (node_id -> Stage or the
+    exception it raised) spares repeated work across calls.
+
+    Raises:
+        DemError, StageMissing: from this stage or an ancestor (re-raised for every call
+            that needs a failed stage).
+    """
+    for c in call.chain():
+        if c.node_id in memo:
+            continue
+        parent = memo[c.parent.node_id] if c.parent is not None else None
+        if isinstance(parent, BaseException):
+            memo[c.node_id] = parent
+            continue
+        try:
+            memo[c.node_id] = execute(c, parent, root, progress)
+        except (DemError, StageMissing) as exc:
+            memo[c.node_id] = exc
+    out = memo[call.node_id]
+    if isinstance(out, BaseException):
+        raise out
+    return out
+
+
+def run_dask(calls: Sequence[tuple[str, StageCall]], client, *, root: Path | None = None,
+             log: Callable[[str], None] = print) -> tuple[dict[str, Stage], list[str]]:
+    """Execute labelled calls as Dask tasks with their dependencies; return the stages by
+    label and the failures (`label: message`).
+
+    Each stage is one task keyed by its `node_id`, so a bed shared by many impacts is
+    computed once. Progress: one line per finished task with its wall time and an ETA
+    from the mean task time so far.
+    """
+    from distributed import as_completed
+
+    root = Path(root) if root is not None else cache_root()
+    # A stage is content-addressed within one cache: the key names the cache too, or a
+    # cluster that still holds a result would hand it to a run on another cache.
+    where = stable_hash({"root": str(root.resolve())})[:8]
+    futures: dict[str, Any] = {}
+
+    def submit(call: StageCall):
+        if call.node_id not in futures:
+            parent = submit(call.parent) if call.parent is not None else None
+            futures[call.node_id] = client.submit(execute, call, parent, root, key=f"{call.node_id}-{where}",
+                                                  pure=False)
+        return futures[call.node_id]
+
+    wanted = {label: submit(call) for label, call in calls}
+    labels = {f.key: label for label, f in wanted.items()}
+    stages: dict[str, Stage] = {}
+    failures: list[str] = []
+    t0, done, total = time.time(), 0, len(futures)
+    for fut in as_completed(list(futures.values())):
+        done += 1
+        eta = (time.time() - t0) / done * (total - done)
+        name = labels.get(fut.key, fut.key)
+        if fut.status == "error":
+            exc = fut.exception()
+            if name in wanted:
+                failures.append(f"{name}: {exc}")
+            log(f"[{done}/{total}] FAILED {name}: {exc}")
+            continue
+        st = fut.result()
+        if name in wanted:
+            stages[name] = st
+        log(f"[{done}/{total}] done {name} [{st.kind} {st.key}] stage wall {st.info['wall_s']:.0f} s, "
+            f"ETA {eta / 60:.1f} min")
+    return stages, failures
+
+
+def make_client(scheduler: str = "local", *, ranks: int = 1, workers: int | None = None,
+                queue: str | None = None, cores: int | None = None, memory: str | None = None,
+                walltime: str | None = None, jobs: int = 1, log: Callable[[str], None] = print):
+    """A `distributed.Client` for `scheduler`.
+
+    Arguments:
+        scheduler: `local` (a `LocalCluster` on this machine), `tcp://host:port` (a running
+            Dask scheduler), or `slurm` / `pbs` (a dask-jobqueue cluster of `jobs` batch jobs).
+        ranks: MPI ranks of each LAMMPS run; a local cluster gets cores // ranks workers of
+            one thread each, so the ranks of concurrent runs do not share cores.
+        workers: number of local workers (default cores // ranks).
+        queue, cores, memory, walltime: batch job options (`slurm`, `pbs`): queue or
+            partition, cores and memory per job (e.g. "16GB"), walltime ("02:00:00").
+        jobs: batch jobs to start.
+
+    Raises:
+        drft.ParameterError: an unknown scheduler, or batch options missing.
+    """
+    from distributed import Client, LocalCluster
+
+    from drft._errors import ParameterError
+
+    if scheduler == "local":
+        n = workers or max(1, (os.cpu_count() or 1) // max(1, ranks))
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0")
+        client = Client(cluster)
+    elif scheduler.startswith("tcp://"):
+        client = Client(scheduler)
+    elif scheduler in ("slurm", "pbs"):
+        if not (cores and memory and walltime):
+            raise ParameterError("cores/memory/walltime", (cores, memory, walltime),
+                                 f"all three given for --scheduler {scheduler}")
+        cluster = jobqueue_cluster(scheduler, queue=queue, cores=cores, memory=memory, walltime=walltime,
+                                   ranks=ranks)
+        cluster.scale(jobs=jobs)
+        client = Client(cluster)
+    else:
+        raise ParameterError("scheduler", scheduler, f"one of {SCHEDULERS[1:]} or tcp://HOST:PORT")
+    if client.dashboard_link:
+        log(f"Dask dashboard: {client.dashboard_link}")
+    return client
+
+
+def jobqueue_cluster(kind: str, *, queue: str | None, cores: int, memory: str, walltime: str, ranks: int = 1):
+    """A dask-jobqueue cluster (`slurm` or `pbs`), not yet scaled: each batch job runs
+    cores // ranks Dask workers of one thread, so every LAMMPS run has `ranks` cores for its
+    MPI ranks. `cluster.job_script()` shows what would be submitted."""
+    import dask_jobqueue
+
+    workers = max(1, cores // max(1, ranks))
+    # Dask sees `workers` cores (one thread each); the batch system reserves all `cores`.
+    if kind == "slurm":
+        return dask_jobqueue.SLURMCluster(queue=queue, cores=workers, processes=workers, memory=memory,
+                                          walltime=walltime, job_cpu=cores)
+    return dask_jobqueue.PBSCluster(queue=queue, cores=workers, processes=workers, memory=memory,
+                                    walltime=walltime, resource_spec=f"select=1:ncpus={cores}:mem={memory}")
+
+
+def cost_model(stages: Iterable[Stage]) -> dict[str, float]:
+    """Seconds per (grain x step) for each stage kind, from measured stages' `wall_s`,
+    `steps` (planned bound) and grain count: the median over stages of that kind."""
+    per: dict[str, list[float]] = {}
+    for st in stages:
+        i = st.info
+        n, steps = i.get("n_grains"), i.get("steps")
+        if n and steps:
+            per.setdefault(st.kind, []).append(i["wall_s"] / (n * steps))
+    return {k: sorted(v)[len(v) // 2] for k, v in per.items() if v and all(math.isfinite(x) for x in v)}

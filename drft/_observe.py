@@ -1,0 +1,252 @@
+"""Continuous-time observables of a DRFT trajectory, latched inside the solve.
+
+The observables (first contact, the deepest point, take-off and landing of each flight,
+crater exit, the classifier's decision) are taken from the solver's own continuous
+solution, never from output samples: after every accepted Tsit5 step, `observe_step`
+looks at the step's 5th-order dense interpolant, locates the crossings inside the step
+by Newton iteration on that polynomial (surface crossing z = 1, crater exit
+x = x_c + L, turning point w = 0) and updates a small vector of latched values carried
+beside the ODE state (its derivative is zero, its error is not measured). They are exact
+to the accuracy of the solution itself (rtol 1e-6), however the output is sampled, and
+they work under jit + vmap.
+
+Above the surface no DRFT element is submerged, so a flight is exactly ballistic: its
+apex (w^2 / 2) and landing (after 2 w, at x + 2 u w, in units of a and sqrt(a/g)) are
+known at take-off.
+
+The decisions follow the rules of `drft.classify` (see `drft._outcome`), in continuous
+time:
+
+- ricochet: a flight with apex >= `airborne_height` that lands beyond the crater exit
+  x_c + `crater_length` (certain at its take-off);
+- roll-out (`t_rolled`): in contact (lowest point below the surface) with the centre
+  beyond the exit, the lowest point within `surface_tolerance` of the surface and not
+  rising into a flight (b + max(w, 0)^2 / 2 < `airborne_height`); or a take-off or
+  landing beyond the exit (at the surface there) that low;
+- whichever of the two comes first decides;
+- full-stop (named rule `trapped`): buried deeper than `surface_tolerance` with
+  KE < -b - tol (KE the kinetic energy over m g a): the medium only takes energy, so the
+  disc can never reach the surface band again.
+
+Otherwise the trajectory's end decides (rest or speed below `rest_speed`: full-stop).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+__all__ = ["N_FLIGHTS", "N_OBS", "DECISIONS", "Flight", "Observables", "initial_observations", "observe_step",
+           "observables_si"]
+
+#: Flights recorded in detail (all of them are counted).
+N_FLIGHTS = 4
+(CONTACT, T_C, X_C, Z_MIN, T_ZMIN, X_ZMIN, T_EXIT, B_EXIT, T_ROLL, DECIDED, T_DEC, N_FL) = range(12)
+FL0 = 12
+#: Length of the latched observation vector.
+N_OBS = FL0 + 5 * N_FLIGHTS
+#: Decision codes of the latched classifier.
+DECISIONS = {0: None, 1: "full-stop", 2: "roll-out", 3: "ricochet"}
+_FULL, _ROLL, _RIC = 1.0, 2.0, 3.0
+_NEWTON = 3
+
+
+def initial_observations(y0) -> np.ndarray:
+    """The latched vector at t = 0 for the dimensionless initial state `y0`."""
+    y0 = np.asarray(y0, dtype=float)
+    o = np.full(N_OBS, np.nan)
+    o[CONTACT] = 0.0
+    o[Z_MIN], o[T_ZMIN], o[X_ZMIN] = y0[1], 0.0, y0[0]
+    o[DECIDED], o[N_FL] = 0.0, 0.0
+    if y0[1] <= 1.0:  # started in contact (start='contact')
+        o[CONTACT], o[T_C], o[X_C] = 1.0, 0.0, y0[0]
+    return o
+
+
+def _tsit5_poly(s):
+    """Tsit5's dense-output weights b_1..b_7 at the normalised times s (shape (7,) + s.shape)."""
+    b1 = -1.0530884977290216 * s * (s - 1.3299890189751412) * (s**2 - 1.4364028541716351 * s + 0.7139816917074209)
+    b2 = 0.1017 * s**2 * (s**2 - 2.1966568338249754 * s + 1.2949852507374631)
+    b3 = 2.490627285651252793 * s**2 * (s**2 - 2.38535645472061657 * s + 1.57803468208092486)
+    b4 = -16.54810288924490272 * (s - 1.21712927295533244) * (s - 0.61620406037800089) * s**2
+    b5 = 47.37952196281928122 * (s - 1.203071208372362603) * (s - 0.658047292653547382) * s**2
+    b6 = -34.87065786149660974 * (s - 1.2) * (s - 0.666666666666666667) * s**2
+    b7 = 2.5 * (s - 1) * (s - 0.6) * s**2
+    return jnp.stack([b1, b2, b3, b4, b5, b6, b7])
+
+
+def observe_step(t0, t1, y0, y1, k, o, thr):
+    """Latched observations after the accepted step [t0, t1] (all dimensionless).
+
+    Arguments:
+        y0, y1: physical states (8,) at the ends of the step; k: Tsit5 stages (7, 8)
+            (the step's dense interpolant is y0 + sum_i b_i(s) k_i).
+        o: latched vector before the step; thr: (crater_length, airborne_height,
+            surface_tolerance, trapped rule on (1) or off (0)).
+    """
+    crater, h_air, tol, use_trapped = thr[0], thr[1], thr[2], thr[3]
+    h = t1 - t0
+
+    def at(s):  # interpolant (m, 8) at normalised times s (m,)
+        return y0[None, :] + jnp.einsum("im,ij->mj", _tsit5_poly(s), k)
+
+    def value_slope(s, comps, levels):
+        f = lambda q: jnp.take_along_axis(at(q), comps[:, None], axis=1)[:, 0] - levels  # noqa: E731
+        return jax.jvp(f, (s,), (jnp.ones_like(s),))
+
+    # Three root problems on the step's polynomial, solved together: the surface (z = 1),
+    # the crater exit (x = x_c + L) and the turning point of z (w = 0).
+    x_c_old = o[X_C]
+    comps = jnp.array([1, 0, 4])
+    levels = jnp.stack([jnp.ones(()), jnp.where(jnp.isfinite(x_c_old), x_c_old + crater, 0.0), jnp.zeros(())])
+    f0 = y0[comps] - levels
+    f1 = y1[comps] - levels
+    denom = f0 - f1
+    s = jnp.clip(jnp.where(denom != 0, f0 / jnp.where(denom != 0, denom, 1.0), 0.5), 0.0, 1.0)
+    for _ in range(_NEWTON):
+        val, slope = value_slope(s, comps, levels)
+        s = jnp.clip(s - val / jnp.where(slope != 0, slope, 1.0), 0.0, 1.0)
+    ys = at(s)
+    ts = t0 + s * h
+    y_s, y_e, y_w = ys[0], ys[1], ys[2]
+    t_s, t_e, t_w = ts[0], ts[1], ts[2]
+
+    contacted0 = o[CONTACT] > 0
+    down = (y0[1] >= 1.0) & (y1[1] < 1.0)
+    up = (y0[1] < 1.0) & (y1[1] >= 1.0)
+    first = down & ~contacted0
+    o = o.at[T_C].set(jnp.where(first, t_s, o[T_C]))
+    o = o.at[X_C].set(jnp.where(first, y_s[0], o[X_C]))
+    o = o.at[CONTACT].set(jnp.where(first, 1.0, o[CONTACT]))
+    contacted = contacted0 | first
+    x_c = o[X_C]
+
+    # Deepest point: the turning point inside the step, or the end of the step.
+    has_min = (y0[4] < 0) & (y1[4] >= 0)
+    z_turn = jnp.where(has_min, y_w[1], jnp.inf)
+    cand_z = jnp.stack([o[Z_MIN], z_turn, y1[1]])
+    cand_t = jnp.stack([o[T_ZMIN], t_w, t1])
+    cand_x = jnp.stack([o[X_ZMIN], y_w[0], y1[0]])
+    i = jnp.argmin(cand_z)
+    o = o.at[Z_MIN].set(cand_z[i]).at[T_ZMIN].set(cand_t[i]).at[X_ZMIN].set(cand_x[i])
+
+    # Crater exit: the centre crosses x_c + L (first time only).
+    ex = contacted0 & jnp.isnan(o[T_EXIT]) & (y0[0] - x_c <= crater) & (y1[0] - x_c > crater)
+    b_e = y_e[1] - 1.0
+    o = o.at[T_EXIT].set(jnp.where(ex, t_e, o[T_EXIT])).at[B_EXIT].set(jnp.where(ex, b_e, o[B_EXIT]))
+
+    # Take-off: a ballistic flight, known in full from the state at take-off.
+    to = up & contacted0
+    w_to = jnp.maximum(y_s[4], 0.0)
+    apex = 0.5 * w_to * w_to
+    t_land = t_s + 2.0 * w_to
+    x_land = y_s[0] + 2.0 * y_s[3] * w_to
+    n_fl = o[N_FL]
+    for j in range(N_FLIGHTS):
+        rec = to & (n_fl == j)
+        base = FL0 + 5 * j
+        for q, v in enumerate((t_s, y_s[0], apex, t_land, x_land)):
+            o = o.at[base + q].set(jnp.where(rec, v, o[base + q]))
+    o = o.at[N_FL].set(n_fl + jnp.where(to, 1.0, 0.0))
+
+    # Rolled out: in contact at the surface beyond the exit (at the exit crossing, at a
+    # take-off or a landing beyond it, or at the end of the step), and not rising into a
+    # flight: its ballistic apex from there, b + max(w, 0)^2 / 2, stays below the
+    # airborne height.
+    def low(y):
+        return y[1] - 1.0 + 0.5 * jnp.maximum(y[4], 0.0) ** 2 < h_air
+
+    beyond = lambda x: x - x_c > crater  # noqa: E731
+    b1 = y1[1] - 1.0
+    cand = jnp.stack([
+        jnp.where(ex & (b_e >= -tol) & (b_e < 0) & low(y_e), t_e, jnp.inf),
+        jnp.where((to | (down & contacted0)) & beyond(y_s[0]) & low(y_s), t_s, jnp.inf),
+        jnp.where(contacted & (b1 < 0) & (b1 >= -tol) & beyond(y1[0]) & low(y1), t1, jnp.inf),
+    ])
+    t_roll = jnp.min(cand)
+    ric = to & (apex >= h_air) & beyond(x_land)
+    # The first of a roll-out and a ricochet (a flight of apex >= airborne_height landing
+    # beyond the exit, certain at its take-off) decides. A disc buried deeper than the
+    # tolerance with KE < -b - tol (units of m g a) can never reach the surface band
+    # again, since the medium only takes energy: full-stop (the named rule `trapped`).
+    ke = 0.5 * (y1[3] ** 2 + y1[4] ** 2) + 0.25 * y1[5] ** 2
+    trapped = (use_trapped > 0) & contacted & (b1 < -tol) & (ke < -b1 - tol)
+    t_ric = jnp.where(ric, t_s, jnp.inf)
+    undecided = o[DECIDED] == 0
+    rolls = undecided & jnp.isfinite(t_roll) & (t_roll <= t_ric)
+    o = o.at[T_ROLL].set(jnp.where(rolls, t_roll, o[T_ROLL]))
+    code = jnp.where(rolls, _ROLL, jnp.where(ric, _RIC, jnp.where(trapped, _FULL, 0.0)))
+    t_code = jnp.where(rolls, t_roll, jnp.where(ric, t_s, t1))
+    new = undecided & (code > 0)
+    o = o.at[DECIDED].set(jnp.where(new, code, o[DECIDED])).at[T_DEC].set(jnp.where(new, t_code, o[T_DEC]))
+    return o
+
+
+@dataclass(frozen=True)
+class Flight:
+    """One flight (no contact with the medium), SI.
+
+    Attributes:
+        t_takeoff [s], x_takeoff [m] (centre), apex [m] (height of the lowest point above
+        the surface), t_landing [s], x_landing [m]: landing predicted ballistically at
+        take-off (exact in DRFT: nothing acts above the surface).
+    """
+
+    t_takeoff: float
+    x_takeoff: float
+    apex: float
+    t_landing: float
+    x_landing: float
+
+
+@dataclass(frozen=True)
+class Observables:
+    """What a DRFT trajectory reports, from its continuous solution (SI; NaN: did not happen).
+
+    Attributes:
+        t_contact [s], x_contact [m]: first contact (lowest point reaches the surface) and
+            the centre's x there (start of the crater).
+        max_depth [m]: deepest position of the lowest point below the surface (>= 0);
+            t_deepest [s], x_deepest [m]: when and where.
+        t_exit [s], bottom_exit [m]: the centre crosses x_contact + crater_length; height
+            of the lowest point above the surface then.
+        t_rolled [s]: when the disc was first at the surface beyond the exit, in contact.
+        decided: the latched classifier's decision (`full-stop`, `roll-out`, `ricochet`) or
+            None; t_decided [s]: when it became certain.
+        flights: the first `N_FLIGHTS` flights; n_flights: how many there were.
+    """
+
+    t_contact: float
+    x_contact: float
+    max_depth: float
+    t_deepest: float
+    x_deepest: float
+    t_exit: float
+    bottom_exit: float
+    t_rolled: float
+    decided: str | None
+    t_decided: float
+    flights: tuple[Flight, ...]
+    n_flights: int
+
+
+def observables_si(o, radius: float, g: float) -> Observables:
+    """The latched vector `o` (dimensionless) in SI for impactor radius and gravity."""
+    o = np.asarray(o, dtype=float)
+    a, tu = radius, math.sqrt(radius / g)
+    flights = []
+    for j in range(min(int(o[N_FL]), N_FLIGHTS)):
+        t_to, x_to, apex, t_l, x_l = o[FL0 + 5 * j : FL0 + 5 * j + 5]
+        flights.append(Flight(t_to * tu, x_to * a, apex * a, t_l * tu, x_l * a))
+    return Observables(
+        t_contact=float(o[T_C] * tu), x_contact=float(o[X_C] * a),
+        max_depth=float(max(0.0, (1.0 - o[Z_MIN]) * a)), t_deepest=float(o[T_ZMIN] * tu),
+        x_deepest=float(o[X_ZMIN] * a), t_exit=float(o[T_EXIT] * tu), bottom_exit=float(o[B_EXIT] * a),
+        t_rolled=float(o[T_ROLL] * tu),
+        decided=DECISIONS[int(o[DECIDED])], t_decided=float(o[T_DEC] * tu), flights=tuple(flights),
+        n_flights=int(o[N_FL]),
+    )
