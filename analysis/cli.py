@@ -1,20 +1,37 @@
 """The `drft` command line: parses arguments and calls library functions, nothing more.
 
-Bad input gets one line naming the parameter, its value and the accepted range, and exit
-code 2; no traceback.
+Subcommands: `simulate` and `sweep` (here), `map` and `contours` (`analysis._cli_maps`),
+`scaling`, `reproduce` and `fit` (`analysis._cli_study`), `dem` (`analysis._cli_dem`).
+
+Exit codes: 0 done; 2 bad input, with one line naming the command-line parameter, its
+value and the accepted range (outputs and inputs are checked before anything is
+computed); 1 a failed computation, with its message; 130 interrupted. `--json` output is
+strict JSON: non-finite values (an infinite Bond number, a contact that never happened)
+are written as `null`.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-__all__ = ["main"]
+from ._cli_common import (
+    MEDIUM_FLAGS,
+    FailedComputation,
+    as_flag,
+    figure_suffix,
+    headless,
+    impactor_from,
+    medium_args,
+    medium_from,
+    out_file,
+)
+
+__all__ = ["main", "FailedComputation"]
 
 
 class _Parser(argparse.ArgumentParser):
@@ -39,20 +56,8 @@ def _enable_compile_cache() -> None:
         pass
 
 
-def _medium_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--alpha-model", default="li2013", choices=["li2013", "normal"],
-                   help="quasi-static resistive model (default li2013)")
-    p.add_argument("--zeta", type=float, default=None,
-                   help="alpha scale at Earth gravity [N/m^3] (default: vertical plate alpha_x = 1.12 N/cm^3)")
-    p.add_argument("--lam", type=float, default=0.9, help="inertial shape factor lambda [-] (default 0.9)")
-    p.add_argument("--packing", type=float, default=0.82, help="packing fraction in (0, 1) (default 0.82)")
-    p.add_argument("--radius", type=float, default=None, help="impactor radius [m] (default 7.58e-3)")
-    p.add_argument("--density", type=float, default=None, help="impactor and grain density [kg/m^3] (default 2600)")
-
-
-def _build() -> argparse.ArgumentParser:
-    parser = _Parser(prog="drft", description="DRFT disc impacts into granular media, with cohesion, across gravities.")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+def _add_commands(sub) -> None:
+    import drft
 
     s = sub.add_parser("simulate", help="one impact", description="Integrate one impact and print its summary.")
     s.add_argument("--gravity", default="earth", help="earth, moon, bennu or g in m/s^2 (default earth)")
@@ -65,112 +70,104 @@ def _build() -> argparse.ArgumentParser:
     sc.add_argument("--bond", type=float, help="Bond number rho g a / c [-] (inf: cohesionless)")
     s.add_argument("--start", default="release", choices=["release", "contact"],
                    help="start 2 cm above the surface (release) or at first contact")
-    _medium_args(s)
+    medium_args(s)
     s.add_argument("--out", type=Path, help="write the trajectory as CSV t,x,z,phi,u,w,omega (SI)")
     s.add_argument("--dt", type=float, default=None,
-                   help="output time step [s] (default: 401 rows over the trajectory's own duration)")
+                   help=f"output time step [s] (default: {drft.SolverSettings().n_save} rows over the trajectory's "
+                        "own duration)")
     s.add_argument("--plot", type=Path, default=None, help="draw the trajectory to this figure file (png, pdf, svg)")
-    s.add_argument("--json", action="store_true", help="print one JSON object instead of text")
+    s.add_argument("--json", action="store_true", help="print one JSON object (non-finite values: null)")
 
     w = sub.add_parser("sweep", help="a behaviour-map grid (default: the paper's)",
-                       description="Speeds x angles per gravity and cohesion (default: the paper's 13 Earth speeds, "
-                                   "Froude-scaled, x 11 angles); each trajectory stops once its outcome is certain.")
+                       description="Speeds x angles per gravity and cohesion (default: the paper's Earth speeds, "
+                                   "Froude-scaled, x its angles); each trajectory stops once its outcome is certain.")
     w.add_argument("--gravity", nargs="+", default=["earth", "moon", "bennu"], help="gravities (names or m/s^2)")
     wv = w.add_mutually_exclusive_group()
     wv.add_argument("--speeds", nargs="+", type=float, default=None,
-                    help="Earth impact speeds [m/s], Froude-scaled to each gravity (default: 1.0 to 7.0 step 0.5)")
+                    help="Earth impact speeds [m/s], Froude-scaled to each gravity (default: "
+                         f"{min(drft.PAPER_SPEEDS):g} to {max(drft.PAPER_SPEEDS):g}, {len(drft.PAPER_SPEEDS)} speeds)")
     wv.add_argument("--froude", nargs="+", type=float, default=None, help="Froude numbers (the same at every gravity)")
     w.add_argument("--angles", nargs="+", type=float, default=None,
-                   help="impact angles [deg] (default: 20 to 70 step 5)")
+                   help=f"impact angles [deg] (default: {min(drft.PAPER_ANGLES):g} to {max(drft.PAPER_ANGLES):g}, "
+                        f"{len(drft.PAPER_ANGLES)} angles)")
     w.add_argument("--full", action="store_true",
                    help="run every trajectory to rest, escape or t_max (x_final, t_end then mean the end)")
-    w.add_argument("--cohesion", nargs="+", type=float, default=[0.0], help="cohesive tractions [Pa]")
+    w.add_argument("--cohesion", nargs="+", type=float, default=[0.0], help="cohesive tractions [Pa] (default 0)")
     w.add_argument("--cohesion-scaling", default="none", choices=["none", "bond"],
                    help="use cohesions as given at every gravity (none) or as Earth values Bond-scaled (bond)")
-    _medium_args(w)
+    medium_args(w)
     w.add_argument("--out", type=Path, required=True, help="CSV file, one row per case")
     w.add_argument("--no-progress", action="store_true", help="no progress bar")
 
-    from . import cli_more
 
-    cli_more.add_commands(sub)
+def _build() -> argparse.ArgumentParser:
+    from . import _cli_dem, _cli_maps, _cli_study
+
+    parser = _Parser(prog="drft", description="DRFT disc impacts into granular media, with cohesion, across gravities.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    _add_commands(sub)
+    for module in (_cli_study, _cli_maps, _cli_dem):
+        module.add_commands(sub)
     return parser
 
 
-def _impactor_medium(args):
-    import drft
-
-    imp_kw = {k: v for k, v in (("radius", args.radius), ("density", args.density)) if v is not None}
-    impactor = drft.Impactor(**imp_kw)
-    medium = drft.Medium(
-        grain_density=impactor.density, packing=args.packing, lam=args.lam, alpha_model=args.alpha_model,
-        zeta=args.zeta,
-    )
-    return impactor, medium
-
-
 def _simulate(args) -> int:
-    import equinox as eqx
-
     import drft
 
+    from ._io import json_text, write_csv
     from .tables import TRAJECTORY_UNITS, summary, trajectory_frame
 
+    out = out_file(args.out, "--out")
+    plot = out_file(args.plot, "--plot")
+    if plot is not None:
+        figure_suffix(plot, "--plot")
     g = drft.resolve_gravity(args.gravity)
-    impactor, medium = _impactor_medium(args)
-    if args.froude is not None:
-        speed = drft.speed_from_froude(drft._errors.check_positive("froude", args.froude), g, impactor.radius)
-    else:
-        speed = args.speed
-    if args.bond is not None:
-        if not (args.bond > 0):
-            raise drft.ParameterError("bond", args.bond, "> 0 (inf for no cohesion)")
-        cohesion = drft.traction_from_bond(args.bond, g, impactor.radius, impactor.density)
-    else:
-        cohesion = 0.0 if args.cohesion is None else args.cohesion
-    medium = eqx.tree_at(lambda m: m.cohesion, medium, cohesion)
-    drft.Medium.__check_init__(medium)
+    impactor = impactor_from(args)
+    speed = drft.speed_from_froude(args.froude, g, impactor.radius) if args.froude is not None else args.speed
+    cohesion = (drft.traction_from_bond(args.bond, g, impactor.radius, impactor.density) if args.bond is not None
+                else args.cohesion)
+    medium = medium_from(args, impactor, cohesion)
     traj = drft.simulate(gravity=g, speed=speed, angle_deg=args.angle, impactor=impactor, medium=medium,
                          start=args.start, dt=args.dt)
     if traj.status == "failed":
-        from .cli_more import FailedComputation
-
         raise FailedComputation("the solution became non-finite (NaN); no outcome")
     if traj.outcome == "unresolved" and traj.status == "max_steps":
         print(f"drft: warning: the solver hit its step limit after {traj.n_steps} steps; outcome unresolved",
               file=sys.stderr)
-    if args.out is not None:
-        from ._io import write_csv
+    fr = drft.froude(speed, g, impactor.radius)
+    if out is not None:
+        write_csv(out, trajectory_frame(traj), TRAJECTORY_UNITS)
+    if plot is not None:
+        from ._io import save_figure
+        from .figures import trajectory_panel, trajectory_table
 
-        write_csv(args.out, trajectory_frame(traj), TRAJECTORY_UNITS)
-    if args.plot is not None:
-        from .cli_more import plot_trajectories
-
-        plot_trajectories([traj], [f"{traj.outcome}"], args.plot, title=(
-            f"{drft.gravity_name(g)}, Fr {drft.froude(speed, g, impactor.radius):.3g}, {args.angle:g} deg, "
-            f"c = {cohesion:.3g} Pa"))
+        headless()
+        fig = trajectory_panel(trajectory_table([traj], [traj.outcome]), title=(
+            f"{drft.gravity_name(g)}, Fr {fr:.3g}, {args.angle:g} deg, c = {medium.cohesion:.3g} Pa"))
+        save_figure(fig, plot, dpi=150)
     obs = traj.observables
-    info = {"gravity": g, "speed": speed, "froude": drft.froude(speed, g, impactor.radius), "angle_deg": args.angle,
-            "cohesion": cohesion, **summary(traj), "classifier": drft.CLASSIFIER_VERSION,
+    info = {"gravity": g, "speed": speed, "froude": fr, "angle_deg": args.angle, "cohesion": medium.cohesion,
+            **summary(traj), "classifier": drft.CLASSIFIER_VERSION,
             "t_contact": obs.t_contact, "x_contact": obs.x_contact, "t_deepest": obs.t_deepest,
             "t_exit": obs.t_exit, "bottom_exit": obs.bottom_exit, "t_decided": obs.t_decided,
             "n_flights": obs.n_flights, "rows": len(traj.t)}
-    info = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in info.items()}
     if args.json:
-        print(json.dumps(info))
-    else:
-        print(f"outcome    {info['outcome']}  (terminal condition: {info['status']}, {info['n_steps']} steps)")
-        print(f"impact     v = {speed:.6g} m/s (Fr {info['froude']:.4g}) at {args.angle:g} deg, g = {g:g} m/s^2, c = {cohesion:g} Pa")
-        print(f"duration   {info['t_end']:.6g} s")
-        print(f"max depth  {info['max_depth'] * 1e3:.4g} mm (deepest point of the disc below the surface, exact)")
-        if info["x_contact"] is not None:
-            print(f"contact    t = {obs.t_contact:.6g} s at x = {obs.x_contact:.6g} m (first contact, crater start)")
-        print(f"final      x = {info['x_final']:.6g} m, z = {info['z_final']:.6g} m, phi = {info['phi_final']:.4g} rad")
-        print(f"           u = {info['u_final']:.4g} m/s, w = {info['w_final']:.4g} m/s, omega = {info['omega_final']:.4g} rad/s")
-        if args.out is not None:
-            print(f"trajectory written to {args.out} ({len(traj.t)} rows)")
-        if args.plot is not None:
-            print(f"figure written to {args.plot}")
+        print(json_text(info))
+        return 0
+    print(f"outcome    {info['outcome']}  (terminal condition: {info['status']}, {info['n_steps']} steps)")
+    print(f"impact     v = {speed:.6g} m/s (Fr {fr:.4g}) at {args.angle:g} deg, g = {g:g} m/s^2, "
+          f"c = {medium.cohesion:g} Pa")
+    print(f"duration   {info['t_end']:.6g} s")
+    print(f"max depth  {info['max_depth'] * 1e3:.4g} mm (deepest point of the disc below the surface, exact)")
+    if obs.x_contact is not None and math.isfinite(obs.x_contact):
+        print(f"contact    t = {obs.t_contact:.6g} s at x = {obs.x_contact:.6g} m (first contact, crater start)")
+    print(f"final      x = {info['x_final']:.6g} m, z = {info['z_final']:.6g} m, phi = {info['phi_final']:.4g} rad")
+    print(f"           u = {info['u_final']:.4g} m/s, w = {info['w_final']:.4g} m/s, "
+          f"omega = {info['omega_final']:.4g} rad/s")
+    if out is not None:
+        print(f"trajectory written to {out} ({len(traj.t)} rows)")
+    if plot is not None:
+        print(f"figure written to {plot}")
     return 0
 
 
@@ -178,21 +175,41 @@ def _sweep(args) -> int:
     from ._io import write_csv
     from .tables import SWEEP_UNITS, run_sweep
 
-    impactor, medium = _impactor_medium(args)
-    grid = {}
-    if args.speeds is not None:
-        grid["speeds_earth"] = args.speeds
-    if args.froude is not None:
-        grid["froudes"] = args.froude
-    if args.angles is not None:
-        grid["angles_deg"] = args.angles
+    out = out_file(args.out, "--out")
+    impactor = impactor_from(args)
+    medium = medium_from(args, impactor)
+    grid = {k: v for k, v in (("speeds_earth", args.speeds), ("froudes", args.froude), ("angles_deg", args.angles))
+            if v is not None}
     df = run_sweep(args.gravity, args.cohesion, cohesion_scaling=args.cohesion_scaling, impactor=impactor,
                    medium=medium, progress=not args.no_progress, stop_when_decided=not args.full, **grid)
-    write_csv(args.out, df, SWEEP_UNITS)
+    write_csv(out, df, SWEEP_UNITS)
     counts = df.groupby(["gravity", "cohesion"])["outcome"].value_counts().unstack(fill_value=0)
     print(counts.to_string())
-    print(f"{len(df)} cases written to {args.out}")
+    print(f"{len(df)} cases written to {out}")
     return 0
+
+
+#: Library parameter names and the flags that set them, per subcommand.
+FLAGS = {
+    "simulate": {**MEDIUM_FLAGS, "gravity": "--gravity", "speed": "--speed", "froude": "--froude",
+                 "angle_deg": "--angle", "cohesion": "--cohesion", "bond": "--bond", "dt": "--dt", "start": "--start"},
+    "sweep": {**MEDIUM_FLAGS, "gravity": "--gravity", "gravities": "--gravity", "speed_earth": "--speeds",
+              "speeds_earth": "--speeds", "froude": "--froude", "froudes": "--froude", "angle_deg": "--angles",
+              "angles_deg": "--angles", "cohesion": "--cohesion", "cohesions": "--cohesion",
+              "cohesion_scaling": "--cohesion-scaling"},
+}
+
+#: What is true of the outputs after Ctrl-C, per subcommand.
+_INTERRUPTED = {
+    "simulate": "nothing was written",
+    "sweep": "nothing was written (the table is written whole at the end)",
+    "scaling": "nothing was written",
+    "fit": "nothing was written",
+    "map": "files already written are complete; the others were not written",
+    "contours": "files already written are complete; the others were not written",
+    "reproduce": "files already written are complete; the others and report.md were not written",
+    "dem": "stages that finished are kept in the stage cache (rerun to resume); nothing was exported",
+}
 
 
 def _dem_error():
@@ -204,8 +221,10 @@ def _dem_error():
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit code (0 ok, 1 failed computation, 2 bad input)."""
+    """Run the command line; returns the exit code (0 ok, 1 failed computation, 2 bad input, 130 interrupted)."""
     from drft import ParameterError
+
+    from . import _cli_dem, _cli_maps, _cli_study
 
     parser = _build()
     try:
@@ -216,24 +235,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as exc:  # --help
         return int(exc.code or 0)
     _enable_compile_cache()
-    handlers = {"simulate": _simulate, "sweep": _sweep}
-    from . import cli_more
-
-    handlers.update(cli_more.HANDLERS)
+    handlers = {"simulate": _simulate, "sweep": _sweep, **_cli_study.HANDLERS, **_cli_maps.HANDLERS,
+                **_cli_dem.HANDLERS}
+    flags = {**FLAGS, **_cli_study.FLAGS, **_cli_maps.FLAGS, **_cli_dem.FLAGS}.get(args.command, {})
     try:
         return handlers[args.command](args)
     except ParameterError as exc:
-        print(f"drft: error: {exc}", file=sys.stderr)
+        print(f"drft: error: {as_flag(exc, flags)}", file=sys.stderr)
         return 2
-    except (cli_more.FailedComputation, _dem_error()) as exc:
+    except (FailedComputation, _dem_error()) as exc:
         print(f"drft: failed: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
-        print("drft: interrupted (completed stages are kept)", file=sys.stderr)
+        print(f"drft: interrupted; {_INTERRUPTED.get(args.command, 'outputs may be missing')}", file=sys.stderr)
         return 130
 
 
 if __name__ == "__main__":
     sys.exit(main())
-
-

@@ -156,6 +156,7 @@ def run_map(plans: Sequence[MapPlan] = MAP_PLANS, *, root: Path | None = None,
         return run_dask(calls, client, root=root, log=log)[1]
     memo: dict = {}
     failures = []
+    start, computed = time.time(), 0
     for i, (label, call) in enumerate(calls, 1):
         t0 = time.time()
         try:
@@ -164,7 +165,10 @@ def run_map(plans: Sequence[MapPlan] = MAP_PLANS, *, root: Path | None = None,
             failures.append(f"{label}: {exc}")
             log(f"FAILED {label}: {exc}")
             continue
-        log(f"[{i}/{len(calls)}] done {label} [{st.key}] in {time.time() - t0:.0f} s")
+        took = time.time() - t0
+        computed += took > 1.0  # found in the cache: no time
+        eta = (time.time() - start) / max(computed, 1) * (len(calls) - i) if computed else 0.0
+        log(f"[{i}/{len(calls)}] done {label} [{st.key}] in {took:.0f} s, ETA {eta / 60:.0f} min (at most)")
     return failures
 
 

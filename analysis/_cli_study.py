@@ -1,0 +1,108 @@
+"""`drft scaling`, `drft reproduce` and `drft fit plate`: the study's checks and fits."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ._cli_common import FIGURE_FORMATS, headless, out_folder
+
+__all__ = ["add_commands", "HANDLERS", "FLAGS"]
+
+
+def add_commands(sub: argparse._SubParsersAction) -> None:
+    """Add `scaling`, `reproduce` and `fit` to the `drft` parser."""
+    import inspect
+
+    import drft
+
+    from .scaling import numerical_collapse
+
+    d = {k: p.default for k, p in inspect.signature(numerical_collapse).parameters.items()}
+    sc = sub.add_parser("scaling", help="Froude/Bond collapse: symbolic and numerical",
+                        description="Symbolic residual of the scaled equations and numerical collapse across gravities.")
+    sc.add_argument("--froude", type=float, default=None,
+                    help=f"Froude number of the numerical check (default {d['froude']:g})")
+    sc.add_argument("--angle", type=float, default=None, help=f"impact angle [deg] (default {d['angle_deg']:g})")
+    sc.add_argument("--cohesion", type=float, default=None,
+                    help=f"Earth cohesive traction [Pa] (default {d['cohesion_earth']:g})")
+    sc.add_argument("--json", action="store_true", help="print one JSON object (non-finite values: null)")
+    rp = sub.add_parser("reproduce", help="the study: figures, tables and report.md",
+                        description="Reproduce the paper's claims from the bundled DEM reference and fresh DRFT runs.")
+    rp.add_argument("--quick", action="store_true", help="reduced maps, no calibration (a few minutes)")
+    rp.add_argument("--out", type=Path, default=Path("report"), help="report folder (default ./report)")
+    rp.add_argument("--format", default=FIGURE_FORMATS[0], choices=list(FIGURE_FORMATS),
+                    help=f"figure format (default {FIGURE_FORMATS[0]})")
+    fp = sub.add_parser("fit", help="fit coefficients to DEM records", description="Fit DRFT coefficients.")
+    fsub = fp.add_subparsers(dest="fit_command", required=True, parser_class=type(fp))
+    pl = fsub.add_parser("plate", help="alpha and lambda from plate-drag records",
+                         description="alpha_x, alpha_z and lambda from plate runs (CSV with run_id, speed, height) "
+                                     "and records (CSV with run_id, depth_centroid, fx, fz).")
+    pl.add_argument("runs", type=Path, metavar="RUNS", help="plate runs CSV (run_id, speed [m/s], height [m])")
+    pl.add_argument("records", type=Path, metavar="RECORDS",
+                    help="plate records CSV (run_id, depth_centroid [m], fx, fz [N/m])")
+    rho_c = drft.Medium().critical_density
+    pl.add_argument("--rho-c", type=float, default=rho_c,
+                    help=f"critical density [kg/m^3] (default packing x grain density = {rho_c:g})")
+    pl.add_argument("--json", action="store_true", help="print one JSON object (non-finite values: null)")
+
+
+def _scaling(args) -> int:
+    from ._io import json_text
+    from .scaling import scaling_report
+
+    given = {k: v for k, v in (("froude", args.froude), ("angle_deg", args.angle), ("cohesion_earth", args.cohesion))
+             if v is not None}
+    rep = scaling_report(**given)
+    if args.json:
+        print(json_text(rep))
+        return 0
+    print("Vertical DRFT form:", rep["equation"])
+    print("Residual of the g* equation with t* = t sqrt(g/g*), v ~ sqrt(g), alpha ~ g:")
+    print(f"  c* = c g*/g (constant Bond number): {rep['symbolic_residual']}")
+    print(f"  c* = c (cohesion not scaled):       {rep['symbolic_residual_unscaled']}")
+    print(f"  c* = c g/g* (the paper's wording):  {rep['symbolic_residual_paper_text']}")
+    print(f"  LaTeX (unscaled): {rep['symbolic_residual_unscaled_latex']}")
+    print("Per-element 2D tractions (Fx, Fz, torque), starred minus s^2 x unstarred:")
+    print(f"  scaled:   {rep['element_residual']}")
+    print(f"  unscaled: {rep['element_residual_unscaled']}")
+    print(f"Numerical (Fr {rep['froude']:g}, {rep['angle_deg']:g} deg, c = {rep['cohesion_earth']:g} Pa on Earth):")
+    print(f"  Bond-scaled c: max deviation {rep['max_deviation']:.3g} a, outcomes {rep['outcomes']}")
+    print(f"  unscaled c:    max deviation {rep['max_deviation_unscaled']:.3g} a, outcomes {rep['outcomes_unscaled']}")
+    return 0
+
+
+def _reproduce(args) -> int:
+    from .reproduce import reproduce
+
+    out = out_folder(args.out, "--out")
+    headless()
+    path = reproduce(out, quick=args.quick, fmt=args.format, log=lambda s: print(s, flush=True))
+    print(f"report: {path}")
+    return 0
+
+
+def _fit(args) -> int:
+    from ._io import json_text, read_table
+    from .fitting import PLATE_RECORDS, PLATE_RUNS, fit_plate
+
+    runs = read_table(args.runs, PLATE_RUNS, parameter="RUNS")
+    records = read_table(args.records, PLATE_RECORDS, parameter="RECORDS")
+    f = fit_plate(runs, records, rho_c=args.rho_c)
+    per = f.pop("runs")
+    if args.json:
+        print(json_text({**f, "runs": per}))
+        return 0
+    print(f"alpha_x = {f['alpha_x'] / 1e6:.4g} +- {f['alpha_x_err'] / 1e6:.2g} N/cm^3, "
+          f"alpha_z = {f['alpha_z'] / 1e6:.4g} +- {f['alpha_z_err'] / 1e6:.2g} N/cm^3, "
+          f"lambda = {f['lambda']:.4g} +- {f['lambda_err']:.2g}, zeta(li2013) = {f['zeta_li2013']:.4g} N/m^3")
+    return 0
+
+
+HANDLERS: dict = {"scaling": _scaling, "reproduce": _reproduce, "fit": _fit}
+#: Library parameter names and the flags that set them, per subcommand.
+FLAGS = {
+    "scaling": {"froude": "--froude", "angle_deg": "--angle", "cohesion_earth": "--cohesion"},
+    "fit": {"rho_c": "--rho-c", "runs": "RUNS", "records": "RECORDS"},
+    "reproduce": {},
+}
