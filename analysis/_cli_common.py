@@ -9,14 +9,13 @@ cohesion) are checked by the library function that converts them, under their ow
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
 
 import drft
 from drft import ParameterError
 
 __all__ = ["FailedComputation", "as_flag", "medium_args", "impactor_from", "medium_from", "out_file", "out_folder",
-           "count", "figure_suffix", "headless", "MEDIUM_FLAGS", "FIGURE_FORMATS"]
+           "count", "figure_suffix", "headless", "progress_bar", "MEDIUM_FLAGS", "FIGURE_FORMATS"]
 
 #: Figure formats the command line writes.
 FIGURE_FORMATS = ("png", "pdf", "svg")
@@ -105,6 +104,27 @@ def medium_from(args, impactor: drft.Impactor, cohesion: float | None = None) ->
     return drft.Medium(grain_density=impactor.density, **kw)
 
 
-def finite_or_none(v):
-    """A float for text output: None where not finite."""
-    return v if isinstance(v, float) and math.isfinite(v) else None
+class progress_bar:  # noqa: N801 - used as a context manager, like open()
+    """A tqdm bar for `drft.sweep(progress=...)`, created at the first tick.
+
+    So a sweep refused before its first integration prints only its one error line.
+    """
+
+    def __init__(self, enabled: bool = True, desc: str = "sweep"):
+        self.enabled, self.desc, self.bar = enabled, desc, None
+
+    def __enter__(self):
+        return self.tick if self.enabled else None
+
+    def tick(self, done: int, total: int) -> None:
+        if self.bar is None:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, unit="traj", desc=self.desc)
+        self.bar.total = total
+        self.bar.n = done
+        self.bar.refresh()
+
+    def __exit__(self, *exc) -> None:
+        if self.bar is not None:
+            self.bar.close()

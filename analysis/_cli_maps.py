@@ -13,6 +13,7 @@ from ._cli_common import (
     medium_args,
     medium_from,
     out_folder,
+    progress_bar,
 )
 
 __all__ = ["add_commands", "HANDLERS", "FLAGS"]
@@ -69,14 +70,15 @@ def _map(args) -> int:
 
     from ._io import read_table, save_figure, write_csv
     from .figures import behaviour_maps, published_lines, separation_fits
-    from .tables import SWEEP_SCHEMA, SWEEP_UNITS, run_sweep
+    from .tables import SWEEP_SCHEMA, SWEEP_UNITS, sweep_frame
 
     out = out_folder(args.out, "--out")
     if args.from_csv is not None:
         df = read_table(args.from_csv, SWEEP_SCHEMA, parameter="--from-csv")
     else:
         cohesions = [drft.tensile_strength_fit(g) for g in args.gamma_s]
-        df = run_sweep(args.gravity, cohesions, progress=True)
+        with progress_bar() as tick:
+            df = sweep_frame(drft.sweep(args.gravity, cohesions, progress=tick))
     fits = separation_fits(df)
     lines = published_lines(df)
     headless()
@@ -112,7 +114,8 @@ def _paper_figure(args, out: Path) -> int:
 
     given = {k: v[0] for k, v in (("froude", args.froude), ("angle_deg", args.angles)) if v is not None}
     table = contour_trajectories(**given)
-    df = depth_runout_sweep(progress=True)
+    with progress_bar() as tick:
+        df = depth_runout_sweep(progress=tick)
     headless()
     p1 = save_figure(trajectory_contours(table), out / f"trajectory_contours.{args.format}", dpi=150)
     write_csv(out / "trajectory_contours.csv", table, CONTOUR_UNITS)
@@ -152,7 +155,10 @@ def _contours(args) -> int:
                          if args.bond is not None else args.cohesion or [medium.cohesion])
             for c in cohesions:
                 med = medium_from(args, impactor, c)
-                cases += [(g, v, ang, med) for v in speeds for ang in args.angles]
+                for v in speeds:
+                    for ang in args.angles:
+                        drft.initial_state(impactor, g, v, ang, start=args.start)  # checks speed, angle, start
+                        cases.append((g, v, ang, med))
     trajs, labels = [], []
     for g, v, ang, med in cases:  # every case checked above; now compute
         tr = drft.simulate(gravity=g, speed=v, angle_deg=ang, impactor=impactor, medium=med, start=args.start)

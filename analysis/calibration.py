@@ -12,6 +12,7 @@ described the DEM, one k would fit all gravities as well as one k per gravity.
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Sequence
 
 import diffrax
@@ -22,9 +23,9 @@ import numpy as np
 import optimistix as optx
 
 import drft
-from drft._solver import tractions
+from drft._solver import DT0, vector_field
 
-__all__ = ["FAILED_POSITION", "TargetTrajectory", "positions", "residuals", "calibrate", "to_si"]
+__all__ = ["CALIBRATION_SETTINGS", "FAILED_POSITION", "TargetTrajectory", "positions", "residuals", "calibrate", "to_si"]
 
 
 class TargetTrajectory(eqx.Module):
@@ -59,27 +60,35 @@ class TargetTrajectory(eqx.Module):
 FAILED_POSITION = 1e3
 
 
-def positions(log_k: jax.Array, target: TargetTrajectory, alpha_model="li2013", n_gauss: int = 8,
-              cohesion_depth: float = 1e-2, max_steps: int = 20000, rtol: float = 1e-7,
-              atol: float = 1e-9, forward: bool = False) -> jax.Array:
+#: Solver settings of the fits: the drft vector field and solver, tighter than the sweeps'
+#: defaults (the residuals are compared at 1e-5 a) and with room for long targets.
+CALIBRATION_SETTINGS = drft.SolverSettings(rtol=1e-7, atol=1e-9, max_steps=20000)
+
+
+def positions(log_k: jax.Array, target: TargetTrajectory, alpha_model="li2013",
+              settings: drft.SolverSettings = CALIBRATION_SETTINGS, forward: bool = False) -> jax.Array:
     """DRFT centre positions (N, 2) [a] at the target's times for k = exp(log_k); no events.
+
+    The equations of motion are drft's own (`drft.vector_field`), integrated as the drft
+    solver does (Tsit5, PID controller, first trial step `drft._solver.DT0`) with
+    `settings` (n_gauss, cohesion_depth, rtol, atol and `max_steps`, the ODE step limit).
 
     Differentiable: reverse mode (`jax.grad`) by default; `forward=True` switches diffrax to
     forward mode, cheaper for Jacobians with three parameters. A solve that runs out of
-    `max_steps` (the optimiser may probe extreme k) returns `FAILED_POSITION` everywhere
-    instead of raising.
+    `settings.max_steps` (the optimiser may probe extreme k) returns `FAILED_POSITION`
+    everywhere instead of raising.
     """
     k = drft.Coefficients(*jnp.exp(log_k))
 
     def field(t, y, args):
-        fx, fz, torque, power, wet = tractions(y, k, alpha_model, n_gauss, cohesion_depth)
-        return jnp.stack([y[3], y[4], y[5], fx, fz - 1.0, 2.0 * torque, power, wet])
+        return vector_field(y, k, alpha_model, settings.n_gauss, settings.cohesion_depth)
 
     sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(field), diffrax.Tsit5(), target.t[0], target.t[-1], 0.01, target.y0,
-        saveat=diffrax.SaveAt(ts=target.t), stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
-        max_steps=max_steps, adjoint=diffrax.ForwardMode() if forward else diffrax.RecursiveCheckpointAdjoint(),
-        throw=False,
+        diffrax.ODETerm(field), diffrax.Tsit5(), target.t[0], target.t[-1], DT0, target.y0,
+        saveat=diffrax.SaveAt(ts=target.t),
+        stepsize_controller=diffrax.PIDController(rtol=settings.rtol, atol=settings.atol),
+        max_steps=settings.max_steps,
+        adjoint=diffrax.ForwardMode() if forward else diffrax.RecursiveCheckpointAdjoint(), throw=False,
     )
     ok = sol.result == diffrax.RESULTS.successful
     return jnp.where(ok, sol.ys[:, :2], FAILED_POSITION)
@@ -96,7 +105,7 @@ _NAMES = ("k_alpha", "k_lam", "k_coh")
 
 
 def calibrate(targets: Sequence[TargetTrajectory], k0: drft.Coefficients, *, fixed: Sequence[str] = (),
-              max_steps: int = 60, tol: float = 1e-6, **kw) -> dict:
+              max_iterations: int = 60, tol: float = 1e-6, max_steps: int | None = None, **kw) -> dict:
     """Fit one k to all `targets` (Levenberg-Marquardt, forward-mode Jacobian).
 
     Arguments:
@@ -105,17 +114,24 @@ def calibrate(targets: Sequence[TargetTrajectory], k0: drft.Coefficients, *, fix
         k0: the start; entries named in `fixed` keep their k0 value (which may be 0, e.g.
             `k_coh` for a cohesionless bed), the others must be > 0 (fitted in log form).
         fixed: names among k_alpha, k_lam, k_coh held at k0.
-        max_steps: optimiser steps; `converged` is False if they run out.
+        max_iterations: optimiser (Levenberg-Marquardt) iterations; `converged` is False if
+            they run out. The ODE's step limit is `settings.max_steps` (in `kw`).
         tol: relative and absolute tolerance of the optimiser.
-        **kw: passed to `positions` (alpha_model, n_gauss, solver tolerances).
+        max_steps: deprecated name of `max_iterations` (it shadowed the ODE's step limit).
+        **kw: passed to `positions` (alpha_model, settings).
 
     Returns:
         dict with k_alpha, k_lam, k_coh, the rms position residual [a] (NaN if the fitted k
-        gives a failed solve), `converged`, `solved` and the number of steps.
+        gives a failed solve), `converged`, `solved` and `iterations` (optimiser
+        iterations; also under the old key `steps`).
 
     Raises:
         ParameterError: a name in `fixed` is unknown, or a fitted entry of k0 is not > 0.
     """
+    if max_steps is not None:
+        warnings.warn("calibrate(max_steps=...) is deprecated: it counts optimiser iterations, use max_iterations "
+                      "(the ODE's step limit is settings.max_steps)", DeprecationWarning, stacklevel=2)
+        max_iterations = max_steps
     for name in fixed:
         if name not in _NAMES:
             raise drft.ParameterError("fixed", name, f"names among {_NAMES}")
@@ -133,7 +149,7 @@ def calibrate(targets: Sequence[TargetTrajectory], k0: drft.Coefficients, *, fix
 
     solver = optx.LevenbergMarquardt(rtol=tol, atol=tol)
     sol = optx.least_squares(lambda p, _: residuals(full(p), targets, forward=True, **kw), solver, log_start[idx],
-                             max_steps=max_steps, throw=False, options={"jac": "fwd"})
+                             max_steps=max_iterations, throw=False, options={"jac": "fwd"})
     log_k = full(sol.value)
     k = np.exp(np.asarray(log_k))
     xz = [positions(log_k, tg, **kw) for tg in targets]
@@ -146,7 +162,7 @@ def calibrate(targets: Sequence[TargetTrajectory], k0: drft.Coefficients, *, fix
     rms = math.sqrt(sum(ms) / (2 * len(targets))) if solved else float("nan")
     return {"k_alpha": float(k[0]), "k_lam": float(k[1]), "k_coh": float(k[2]), "rms": rms,
             "converged": bool(sol.result == optx.RESULTS.successful) and solved, "solved": solved,
-            "steps": int(sol.stats["num_steps"])}
+            "iterations": int(sol.stats["num_steps"]), "steps": int(sol.stats["num_steps"])}
 
 
 def to_si(k_alpha: float, k_lam: float, k_coh: float, *, g: float, impactor: drft.Impactor | None = None,

@@ -29,6 +29,7 @@ from ._cli_common import (
     medium_args,
     medium_from,
     out_file,
+    progress_bar,
 )
 
 __all__ = ["main", "FailedComputation"]
@@ -172,16 +173,20 @@ def _simulate(args) -> int:
 
 
 def _sweep(args) -> int:
+    import drft
+
     from ._io import write_csv
-    from .tables import SWEEP_UNITS, run_sweep
+    from .tables import SWEEP_UNITS, sweep_frame
 
     out = out_file(args.out, "--out")
     impactor = impactor_from(args)
     medium = medium_from(args, impactor)
     grid = {k: v for k, v in (("speeds_earth", args.speeds), ("froudes", args.froude), ("angles_deg", args.angles))
             if v is not None}
-    df = run_sweep(args.gravity, args.cohesion, cohesion_scaling=args.cohesion_scaling, impactor=impactor,
-                   medium=medium, progress=not args.no_progress, stop_when_decided=not args.full, **grid)
+    with progress_bar(not args.no_progress) as tick:
+        df = sweep_frame(drft.sweep(args.gravity, args.cohesion, cohesion_scaling=args.cohesion_scaling,
+                                    impactor=impactor, medium=medium, progress=tick,
+                                    stop_when_decided=not args.full, **grid))
     write_csv(out, df, SWEEP_UNITS)
     counts = df.groupby(["gravity", "cohesion"])["outcome"].value_counts().unstack(fill_value=0)
     print(counts.to_string())

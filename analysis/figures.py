@@ -29,7 +29,7 @@ from drft._errors import check_range
 from ._io import Column, Schema, read_table, validate_frame
 from .separation import fit_separation, published_coefficients, published_lines_on_grid, separation_angle
 from .separation import pi5 as pi5_of
-from .tables import SWEEP_SCHEMA, run_sweep
+from .tables import SWEEP_SCHEMA, sweep_frame
 
 __all__ = [
     "OUTCOME_COLOURS",
@@ -426,13 +426,13 @@ def depth_runout_sweep(gravities: Sequence[str | float] = ("earth",),
     """The sweep behind `depth_runout_maps`: the paper's grid run to the end (depth and run-out are final values).
 
     Arguments:
-        gravities, cohesions [Pa]: as `drft.sweep`; **sweep_kw: more `analysis.tables.run_sweep`
-            arguments (`progress`, `speeds_earth`, ...).
+        gravities, cohesions [Pa]: as `drft.sweep`; **sweep_kw: more `drft.sweep` arguments
+            (`progress` callback, `speeds_earth`, ...).
 
     Returns:
         The sweep table (sweep schema).
     """
-    return run_sweep(list(gravities), list(cohesions), stop_when_decided=False, **sweep_kw)
+    return sweep_frame(drft.sweep(list(gravities), list(cohesions), stop_when_decided=False, **sweep_kw))
 
 
 def depth_runout_maps(df: pd.DataFrame, *, axes=None):

@@ -1,7 +1,13 @@
 """`drft reproduce`: the study from the bundled DEM reference and fresh DRFT computations.
 
-Writes a report folder: figures, the CSV behind each, and `report.md`, which puts each claim
-of the paper next to what this project measured.
+Three steps, each its own function: `compute_study` runs the simulations, sweeps and fits
+and returns a `Study` of tables; `judge_study` puts each claim of the paper next to what
+was measured and gives a verdict; `render_report` writes the figures, the CSV behind each
+and `report.md`. `reproduce` does the three in turn.
+
+Bond numbers are named once each: `bond_dem` is the DEM's rho g a^2 / gamma_s (DEM run
+tables, the disagreement case, the calibration), `bond_c` the DRFT traction's rho g a / c
+(behaviour maps, the DEM maps' comparison); inf means cohesionless.
 """
 
 from __future__ import annotations
@@ -9,6 +15,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -17,10 +24,11 @@ import pandas as pd
 import dem_reference as dem
 import drft
 
-from ._io import save_figure, write_csv, write_json, write_text
+from ._io import check_output_path, save_figure, write_csv, write_json, write_text
 from .tables import SWEEP_UNITS, run_sweep
 
-__all__ = ["critical_angles", "reproduce"]
+__all__ = ["Study", "critical_angles", "compute_study", "judge_study", "render_report", "reproduce",
+           "JOINT_FIT_TOLERANCE", "GOOD_FIT_RMS", "COLLAPSE_TOLERANCE"]
 
 
 def critical_angles(df: pd.DataFrame, *, by: tuple[str, ...] = ("gravity", "gamma_s"),
@@ -52,27 +60,270 @@ def _md_table(df: pd.DataFrame, floatfmt: str = ".4g") -> str:
     return "\n".join(lines)
 
 
+#: The Bond-scaled hypothesis passes when one shared k fits all gravities with an rms no
+#: larger than this factor times the rms of separate per-gravity fits (which it can never beat).
+JOINT_FIT_TOLERANCE = 1.5
+#: A per-gravity fit with a larger rms position residual [a] does not describe its DEM run:
+#: the joint test is then moot.
+GOOD_FIT_RMS = 0.5
+#: Trajectories "collapse" when their scaled positions differ by less than this [a].
+COLLAPSE_TOLERANCE = 1e-3
+#: The paper's critical angle on Earth and the Moon [deg], and how far from it still agrees.
+PAPER_CRITICAL_ANGLE = 50.0
+CRITICAL_ANGLE_TOLERANCE = 5.0
+
+_PLATE_UNITS = {"speed": "m/s", "depth": "m", "stress_x": "Pa", "stress_x_err": "Pa", "stress_z": "Pa",
+                "stress_z_err": "Pa", "rho_v2": "Pa", "lambda_run": "-"}
+
+
+@dataclass
+class Study:
+    """Everything `compute_study` measured (tables; nothing judged or drawn yet).
+
+    Attributes:
+        quick: the reduced study. scaling: `scaling.scaling_report()`. contours: the
+        trajectory-contour table. maps, fits, lines, critical: the DRFT behaviour maps,
+        their fitted and published separation lines, critical angles. ref: the DEM
+        reference (`load_reference`). dem, drft: the disagreement-case runs (DEM, DRFT
+        counterparts; empty without DEM impacts). dem_map, drft_map, agreement,
+        map_critical: the DEM maps against DRFT on their grid (empty without maps).
+        plate_fits: {label: `fit_plate` result}. alpha_lambda: the paper's table against
+        ours. tensile: DEM tensile tests. calibration: per-gravity and joint fits (empty
+        when quick or without DEM impacts). wall_s: compute time [s].
+    """
+
+    quick: bool
+    scaling: dict
+    contours: pd.DataFrame
+    maps: pd.DataFrame
+    fits: pd.DataFrame
+    lines: pd.DataFrame
+    critical: pd.DataFrame
+    ref: dict
+    dem: pd.DataFrame
+    drft: pd.DataFrame
+    divergence: pd.DataFrame
+    dem_map: pd.DataFrame
+    drft_map: pd.DataFrame
+    agreement: pd.DataFrame
+    map_critical: pd.DataFrame
+    plate_fits: dict
+    alpha_lambda: pd.DataFrame
+    tensile: pd.DataFrame
+    calibration: pd.DataFrame = field(default_factory=pd.DataFrame)
+    wall_s: float = 0.0
+
+
+def _bond_text(frame: pd.DataFrame, column: str) -> pd.DataFrame:
+    """`column` as text to 4 digits: equal Bond numbers of different gravities group together."""
+    return frame.assign(**{column: [f"{b:.4g}" for b in frame[column]]})
+
+
+def compute_study(*, quick: bool = False, data_dir: Path | None = None,
+                  log: Callable[[str], None] = print) -> Study:
+    """Run the study's simulations, sweeps and fits; judge and draw nothing.
+
+    `quick`: behaviour maps at Earth and Bennu with gamma_s 0 and 0.2 only, no
+    differentiable calibration. The full study: 3 gravities x the paper's gamma_s and the
+    calibration of DRFT against the DEM disagreement case.
+
+    Raises:
+        drft.ParameterError: `data_dir` is not a readable DEM reference folder.
+    """
+    from . import compare, figures, fitting, scaling
+
+    t0 = time.time()
+    ref = dem.load_reference(data_dir or dem.DATA_DIR)
+    log("scaling: symbolic residuals and numerical collapse")
+    rep = scaling.scaling_report()
+    log("trajectory contours")
+    contours = figures.contour_trajectories()
+    gravities = ["earth", "bennu"] if quick else ["earth", "moon", "bennu"]
+    gammas = [0.0, 0.2] if quick else list(drft.PAPER_GAMMA_S)
+    log(f"behaviour maps: {len(gravities)} gravities x {len(gammas)} cohesions")
+    maps = compare._with_bond_c(run_sweep(gravities, [drft.tensile_strength_fit(g) for g in gammas]))
+    fits, lines, crit = figures.separation_fits(maps), figures.published_lines(maps), critical_angles(maps)
+
+    d = compare.dem_impacts(ref)
+    m = div = cal = pd.DataFrame()
+    if len(d):
+        log("DEM against DRFT")
+        m = compare.drft_counterparts(d)
+        div = compare.divergence(d).merge(compare.divergence(m).drop(columns="gravities"), on=["location", "bond_dem"],
+                                          suffixes=("_dem", "_drft"))
+        if not quick:
+            cal = _calibrate(d, ref["impact_trajectories"], log)
+
+    dmap = compare.dem_map_frame(ref)
+    mmap = agree = mcrit = pd.DataFrame()
+    if len(dmap):
+        log(f"DEM maps against DRFT ({len(dmap)} DEM impacts)")
+        mmap = compare.drft_map_like(dmap)
+        agree = compare.map_agreement(dmap, mmap)
+        mcrit = critical_angles(_bond_text(dmap, "bond_c"), by=("gravity", "bond_c"), per_speed=True).merge(
+            critical_angles(_bond_text(mmap, "bond_c"), by=("gravity", "bond_c"), per_speed=True),
+            on=["gravity", "bond_c", "froude"], suffixes=("_dem", "_drft"))
+
+    pr, rec, beds = ref["plate_runs"], ref["plate_records"], ref["beds"]
+    rows, plate_fits = [], {}
+    for (grav, gs), runs in (pr.groupby(["gravity", "gamma_s"]) if len(pr) else []):
+        bed = beds[beds["bed_id"] == runs["bed_id"].iloc[0]] if len(beds) else beds
+        packing = float(bed["packing_fraction"].iloc[0]) if len(bed) else drft.PACKING_FRACTION
+        f = fitting.fit_plate(runs, rec, rho_c=packing * drft.GRAIN_DENSITY)
+        plate_fits[f"{grav}, gamma_s = {gs:g} J/m^2"] = f
+        rows.append({"gravity": grav, "gamma_s": gs, "alpha_x_N_cm3": f["alpha_x"] / 1e6,
+                     "alpha_x_err": f["alpha_x_err"] / 1e6, "alpha_z_N_cm3": f["alpha_z"] / 1e6,
+                     "alpha_z_err": f["alpha_z_err"] / 1e6, "lambda": f["lambda"], "lambda_err": f["lambda_err"],
+                     "zeta_li2013_N_m3": f["zeta_li2013"], "runs": len(runs)})
+    paper = fitting.PAPER_ALPHA_LAMBDA.rename(columns={"alpha_x_N_cm3": "paper_alpha_x", "alpha_z_N_cm3": "paper_alpha_z",
+                                                       "lambda": "paper_lambda"})
+    ours = pd.DataFrame(rows, columns=["gravity", "gamma_s", "alpha_x_N_cm3", "alpha_x_err", "alpha_z_N_cm3",
+                                       "alpha_z_err", "lambda", "lambda_err", "zeta_li2013_N_m3", "runs"])
+    tt = fitting.tensile_table(ref["tensile_runs"]) if len(ref["tensile_runs"]) else pd.DataFrame(
+        columns=["gravity", "gamma_s", "sigma_dem", "sigma_paper_fit", "sigma_paper_listed"])
+    return Study(quick=quick, scaling=rep, contours=contours, maps=maps, fits=fits, lines=lines, critical=crit,
+                 ref=ref, dem=d, drft=m, divergence=div, dem_map=dmap, drft_map=mmap, agreement=agree,
+                 map_critical=mcrit, plate_fits=plate_fits,
+                 alpha_lambda=paper.merge(ours, on=["gravity", "gamma_s"], how="left"), tensile=tt, calibration=cal,
+                 wall_s=time.time() - t0)
+
+
+def _calibrate(d: pd.DataFrame, traj: pd.DataFrame, log) -> pd.DataFrame:
+    """Per-gravity and joint calibrations of DRFT against the DEM disagreement case (one row per fit)."""
+    from .calibration import TargetTrajectory, calibrate, to_si
+
+    log("differentiable calibration against the DEM")
+    d = d[d["location"] == d["location"].min()]  # one impact per (gravity, Bond): the disagreement case
+    rows = []
+    for bond, grp in d.groupby("bond_dem"):
+        targets = []
+        for _, r in grp.iterrows():
+            t = traj[traj["run_id"] == r["run_id"]]
+            targets.append((r["gravity"], float(r["g"]),
+                            TargetTrajectory.from_table(t["t"].to_numpy(), t["x"].to_numpy(), t["z"].to_numpy(),
+                                                        t["u"].to_numpy(), t["w"].to_numpy(),
+                                                        radius=float(r["radius"]), g=float(r["g"]))))
+        cohesionless = math.isinf(bond)
+        c = 0.0 if cohesionless else drft.tensile_strength_fit(drft.gamma_s_from_bond(bond, drft.GRAVITY["bennu"]))
+        # Start from the default medium with the Bennu-scale cohesion; a cohesionless bed keeps c = 0.
+        k0 = drft.coefficients(drft.Impactor(), drft.Medium(cohesion=c), drft.GRAVITY["bennu"])
+        fixed = ("k_coh",) if cohesionless else ()
+        for name, g, tg in targets:
+            log(f"  calibrating Bo {bond:.3g} {name}")
+            f = calibrate([tg], k0, fixed=fixed, max_steps=60, tol=1e-4)
+            rows.append({"bond_dem": bond, "fit": name, **f, **to_si(f["k_alpha"], f["k_lam"], f["k_coh"], g=g)})
+        if len(targets) > 1:
+            log(f"  calibrating Bo {bond:.3g} jointly")
+            f = calibrate([tg for _, _, tg in targets], k0, fixed=fixed, max_steps=60, tol=1e-4)
+            rows.append({"bond_dem": bond, "fit": "joint", **f,
+                         **to_si(f["k_alpha"], f["k_lam"], f["k_coh"], g=drft.EARTH_GRAVITY)})
+    return pd.DataFrame(rows)
+
+
+def calibration_verdicts(cal: pd.DataFrame) -> pd.DataFrame:
+    """Per DEM Bond number with a joint fit: does one Bond-scaled set fit every gravity?
+
+    One set fits when the joint rms is at most `JOINT_FIT_TOLERANCE` x the rms of the
+    separate fits, provided each separate fit is within `GOOD_FIT_RMS` [a].
+    """
+    out = []
+    for bond, grp in (cal.groupby("bond_dem") if len(cal) else []):
+        joint = grp[grp["fit"] == "joint"]
+        if joint.empty:
+            continue
+        per = grp.loc[grp["fit"] != "joint", "rms"].to_numpy(dtype=float)
+        separate = float(np.sqrt(np.mean(np.square(per))))
+        rms = float(joint["rms"].iloc[0])
+        ratio = rms / separate
+        if not np.all(np.isfinite(per)) or per.max() > GOOD_FIT_RMS:
+            verdict = "DRFT does not fit every gravity even alone"
+        elif ratio <= JOINT_FIT_TOLERANCE:
+            verdict = "one Bond-scaled set fits all gravities"
+        else:
+            verdict = "each gravity needs its own set"
+        out.append({"bond_dem": bond, "gravities": ",".join(grp.loc[grp["fit"] != "joint", "fit"]),
+                    "rms_worst_single_a": float(per.max()), "rms_separate_a": separate, "rms_joint_a": rms,
+                    "ratio": ratio, "verdict": verdict})
+    return pd.DataFrame(out, columns=["bond_dem", "gravities", "rms_worst_single_a", "rms_separate_a", "rms_joint_a",
+                                      "ratio", "verdict"])
+
+
+def judge_study(study: Study) -> pd.DataFrame:
+    """Each claim of the paper next to what `study` measured, with a verdict.
+
+    Returns:
+        Rows `claim`, `paper`, `measured`, `verdict` (`agrees`, `disagrees` or `not measured`).
+    """
+    rows = []
+
+    def claim(name: str, paper: str, measured: str, ok: bool | None) -> None:
+        rows.append({"claim": name, "paper": paper, "measured": measured,
+                     "verdict": "not measured" if ok is None else "agrees" if ok else "disagrees"})
+
+    rep = study.scaling
+    claim("DRFT collapses under Froude and Bond scaling", "the scaled equations coincide",
+          f"symbolic residual {rep['symbolic_residual']}, numerical max deviation {rep['max_deviation']:.2e} a",
+          rep["symbolic_residual"] == "0" and rep["max_deviation"] < COLLAPSE_TOLERANCE)
+    oc = study.contours.groupby(["cohesion_earth"])["outcome"].nunique()
+    claim("matching DRFT trajectories across gravity", "the three gravities overlap",
+          "one outcome per cohesion at all gravities" if (oc == 1).all() else "outcomes differ between gravities",
+          bool((oc == 1).all()))
+    crit = study.critical[study.critical["gravity"].isin(["earth", "moon"])]["critical_angle_deg"]
+    claim("critical angle", f"about {PAPER_CRITICAL_ANGLE:g} deg on Earth and Moon for all cohesions",
+          ", ".join(f"{v:g}" for v in crit) + " deg" if len(crit) else "-",
+          None if crit.empty else bool((abs(crit - PAPER_CRITICAL_ANGLE) <= CRITICAL_ANGLE_TOLERANCE).all()))
+    if len(study.divergence):
+        worst = float(study.divergence["max_divergence_a_dem"].max())
+        claim("the DEM does not collapse across gravity", "Bond-matched DEM trajectories differ between gravities",
+              f"largest DEM divergence {worst:.3g} a", worst > COLLAPSE_TOLERANCE)
+    else:
+        claim("the DEM does not collapse across gravity", "Bond-matched DEM trajectories differ", "-", None)
+    if len(study.agreement):
+        col = study.agreement[study.agreement["comparison"] == "collapse DRFT"]["agreement"]
+        claim("DRFT maps collapse across gravity", "(implied by the scaling)",
+              f"agreement {', '.join(f'{v:.2f}' for v in col)}", bool((col == 1.0).all()) if len(col) else None)
+    for _, v in calibration_verdicts(study.calibration).iterrows():
+        claim(f"no single Bond-scaled DRFT set fits the DEM (Bo {v['bond_dem']:.3g})",
+              "each gravity needs its own parameters", v["verdict"], v["verdict"] != "one Bond-scaled set fits all gravities")
+    return pd.DataFrame(rows, columns=["claim", "paper", "measured", "verdict"])
+
+
 def reproduce(out: Path, *, quick: bool = False, fmt: str = "png", data_dir: Path | None = None,
               log: Callable[[str], None] = print) -> Path:
-    """Write the report folder `out`; returns the path of `report.md`.
+    """Compute the study, judge it and write the report folder `out`; returns the path of `report.md`.
 
-    `quick` (about a minute on 2 cores): behaviour maps at Earth and Bennu with gamma_s 0
-    and 0.2 only, no differentiable calibration. The full run (6 to 10 minutes): 3 gravities
-    x 4 cohesions and the calibration of DRFT against the DEM disagreement case. Both
-    compare the bundled DEM maps with DRFT on the same grid.
+    `quick` (a few minutes on 2 cores): see `compute_study`. The full run takes 6 to 10
+    minutes. Both compare the bundled DEM maps with DRFT on the same grid.
+
+    Raises:
+        drft.ParameterError: `out` cannot be a folder written to (checked first), `fmt`
+            unknown, or `data_dir` not a DEM reference.
     """
-    from . import compare, figures, fitting, scaling, separation
+    out = check_output_path(out, parameter="out", directory=True)
+    if fmt not in ("png", "pdf", "svg"):
+        raise drft.ParameterError("fmt", fmt, "png, pdf or svg")
+    study = compute_study(quick=quick, data_dir=data_dir, log=log)
+    return render_report(study, judge_study(study), out, fmt=fmt)
+
+
+def render_report(study: Study, claims: pd.DataFrame, out: Path, *, fmt: str = "png") -> Path:
+    """Write the figures, the CSV behind each and `report.md` of a computed and judged study.
+
+    Returns:
+        The path of `report.md` (written last).
+    """
+    from . import compare, figures, separation
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    t_start = time.time()
+    rep = study.scaling
     md: list[str] = ["# drft reproduce: the paper's claims against what this project measures", ""]
-    md.append(f"Mode: {'quick' if quick else 'full'}. Generated {time.strftime('%Y-%m-%d %H:%M:%S')}. "
+    md.append(f"Mode: {'quick' if study.quick else 'full'}. Generated {time.strftime('%Y-%m-%d %H:%M:%S')}. "
               "Figures and the CSV behind each are in this folder. Units: SI unless a column says otherwise.")
+    md += ["", "## Claims and verdicts", "", _md_table(claims)]
+    write_csv(out / "claims.csv", claims)
 
     # 1. Scaling: symbolic and numerical collapse.
-    log("scaling: symbolic residuals and numerical collapse")
-    rep = scaling.scaling_report()
     write_json(out / "scaling.json", rep)
     md += ["", "## 1. DRFT collapses under Froude and Bond scaling", "",
            "Paper: with t* = t sqrt(g/g*) and c* scaled, Eqs. cohorigeom and cohstareomreturned coincide.", "",
@@ -85,37 +336,29 @@ def reproduce(out: Path, *, quick: bool = False, fmt: str = "png", data_dir: Pat
            f"unscaled {rep['max_deviation_unscaled']:.3g} a, outcomes {rep['outcomes_unscaled']}."]
 
     # 2. Trajectory contours (paper Fig. matlab_implementation).
-    log("trajectory contours")
-    fig = figures.trajectory_contours()
-    save_figure(fig, out / f"trajectory_contours.{fmt}", dpi=130)
-    write_csv(out / "trajectory_contours.csv", fig.table)
-    oc = fig.table.groupby(["cohesion_earth", "gravity"])["outcome"].first().unstack()
+    save_figure(figures.trajectory_contours(study.contours), out / f"trajectory_contours.{fmt}", dpi=130)
+    write_csv(out / "trajectory_contours.csv", study.contours, figures.CONTOUR_UNITS)
+    oc = study.contours.groupby(["cohesion_earth", "gravity"])["outcome"].first().unstack()
     md += ["", "## 2. Matching DRFT trajectories across gravity (Fig. matlab_implementation)", "",
-           "Angle 40 deg, Fr 25.7, c = 0 and 1000 Pa on Earth, Bond-scaled: the three gravities overlap in scaled "
+           f"Angle {figures.CONTOUR_ANGLE:g} deg, Fr {figures.CONTOUR_FROUDE:g}, c = "
+           + " and ".join(f"{c:g}" for c in figures.CONTOUR_COHESIONS_EARTH)
+           + " Pa on Earth, Bond-scaled: the three gravities overlap in scaled "
            f"coordinates (`trajectory_contours.{fmt}`). Outcomes:", "", _md_table(oc.reset_index())]
 
     # 3. Behaviour maps, separation lines, critical angle.
-    gravities = ["earth", "bennu"] if quick else ["earth", "moon", "bennu"]
-    gammas = [0.0, 0.2] if quick else list(drft.PAPER_GAMMA_S)
-    log(f"behaviour maps: {len(gravities)} gravities x {len(gammas)} cohesions")
-    df = run_sweep(gravities, [drft.tensile_strength_fit(g) for g in gammas])
+    df, fits, lines, crit = study.maps, study.fits, study.lines, study.critical
     write_csv(out / "behaviour_maps.csv", df, SWEEP_UNITS)
-    fig = figures.behaviour_maps(df)
-    save_figure(fig, out / f"behaviour_maps.{fmt}", dpi=130)
-    fits = pd.DataFrame(fig.fits)
+    save_figure(figures.behaviour_maps(df, fits=fits), out / f"behaviour_maps.{fmt}", dpi=130)
     write_csv(out / "separation_fits.csv", fits)
-    lines = pd.DataFrame([separation.published_lines_on_grid(float(m["g"].iloc[0]), float(gs), m["speed"].unique(),
-                                                             m["angle_deg"].unique())
-                          for (_, gs), m in df.groupby(["gravity", "gamma_s"])])
     write_csv(out / "published_lines.csv", lines)
-    crit = critical_angles(df)
     write_csv(out / "critical_angles.csv", crit, {"gamma_s": "J/m^2", "critical_angle_deg": "deg"})
     counts = df.groupby(["gravity", "gamma_s"])["outcome"].value_counts().unstack(fill_value=0).reset_index()
     md += ["", "## 3. Behaviour maps, separation lines, critical angle", "",
            "DRFT maps (cohesion c = sigma(gamma_s) by the paper's tensile fit) in the paper's colours with the "
            f"published lines and lines fitted to each map (`behaviour_maps.{fmt}`). Outcome counts:", "",
            _md_table(counts), "",
-           "Paper: critical angle about 50 deg on Earth and Moon for all cohesions. DRFT:", "", _md_table(crit), "",
+           f"Paper: critical angle about {PAPER_CRITICAL_ANGLE:g} deg on Earth and Moon for all cohesions. DRFT:", "",
+           _md_table(crit), "",
            "Published lines on these grids (notes 4.3, 4.4: pi5 = Fr^2 when gamma_s = 0; c_g gamma_s >> rho g a^2): "
            "fraction of the grid's speeds where each line has a real angle:", "",
            _md_table(lines[["g", "gamma_s", "pi5_min", "pi5_max", "fraction_real_rc", "fraction_real_ro"]])]
@@ -125,77 +368,56 @@ def reproduce(out: Path, *, quick: bool = False, fmt: str = "png", data_dir: Pat
                                if c in fits]])]
 
     # 4. DEM against DRFT in the disagreement case.
-    ref = dem.load_reference(data_dir or dem.DATA_DIR)
-    d = compare.dem_impacts(ref)
     md += ["", "## 4. DEM does not collapse; DRFT does (Fig. DEM_traj)", "",
            f"Every outcome in this report, DEM and DRFT alike, is from drft's classifier `{drft.CLASSIFIER_VERSION}` "
            "(DEM runs re-classified from their bundled trajectories; DRFT from the continuous solution).", ""]
+    d, m = study.dem, study.drft
     if len(d):
-        log("DEM against DRFT")
-        m = compare.drft_counterparts(d)
-        fig = compare.comparison_figure(d, m)
-        save_figure(fig, out / f"dem_vs_drft.{fmt}", dpi=130)
-        table = pd.DataFrame({"gravity": d["gravity"], "bond": d["bond"], "gamma_s": d["gamma_s"],
+        save_figure(compare.comparison_figure(d, m), out / f"dem_vs_drft.{fmt}", dpi=130)
+        table = pd.DataFrame({"gravity": d["gravity"], "bond_dem": d["bond_dem"], "gamma_s": d["gamma_s"],
                               "location": d["location"], "dem_outcome": d["outcome"],
                               "drft_outcome": m["outcome"].to_numpy(), "drft_cohesion_Pa": m["cohesion"].to_numpy(),
                               "classifier": drft.CLASSIFIER_VERSION})
-        write_csv(out / "dem_vs_drft_outcomes.csv", table, {"gamma_s": "J/m^2", "drft_cohesion_Pa": "Pa"})
-        div = compare.divergence(d).merge(compare.divergence(m).drop(columns="gravities"), on=["location", "bond"],
-                                          suffixes=("_dem", "_drft"))
-        write_csv(out / "divergence.csv", div, {"max_divergence_a_dem": "a", "max_divergence_a_drft": "a"})
-        scaled = pd.concat([pd.concat([r["scaled"].assign(model=model, gravity=r["gravity"], bond=r["bond"])
+        write_csv(out / "dem_vs_drft_outcomes.csv", table, {"bond_dem": "- (rho g a^2 / gamma_s; inf: cohesionless)",
+                                                            "gamma_s": "J/m^2", "drft_cohesion_Pa": "Pa"})
+        write_csv(out / "divergence.csv", study.divergence, {"bond_dem": "- (rho g a^2 / gamma_s)",
+                                                             "max_divergence_a_dem": "a", "max_divergence_a_drft": "a"})
+        scaled = pd.concat([pd.concat([r["scaled"].assign(model=model, gravity=r["gravity"], bond_dem=r["bond_dem"])
                                        for _, r in frame.iterrows()]) for model, frame in (("dem", d), ("drft", m))])
-        write_csv(out / "dem_vs_drft.csv", scaled, {"tau": "sqrt(a/g)", "x_a": "a", "z_a": "a"})
+        write_csv(out / "dem_vs_drft.csv", scaled, {"tau": "sqrt(a/g)", "x_a": "a", "z_a": "a",
+                                                     "bond_dem": "- (rho g a^2 / gamma_s)"})
         md += ["Paper: cohesionless full-stop at all gravities; at Bo = 9.37e-5 ricochet on Earth and Moon, "
-               "roll-out on Bennu. This project's bundled DEM (1200 grains, see `drft dem summary`) and DRFT with "
+               "roll-out on Bennu. This project's bundled DEM (see `drft dem summary`) and DRFT with "
                "the same Froude and Bond numbers:", "", _md_table(table), "",
                "Largest distance between the scaled trajectories of different gravities [a] (DEM against DRFT):", "",
-               _md_table(div)]
-        missing = ref["provenance"].get("missing", [])
+               _md_table(study.divergence)]
+        missing = study.ref["provenance"].get("missing", [])
         if missing:
             md += ["", f"Not yet in the bundled reference ({len(missing)} stages of the plan): "
                    + "; ".join(missing[:12]) + (" ..." if len(missing) > 12 else "")]
-        if not quick:
-            md += _calibration_section(d, ref["impact_trajectories"], out, log)
+        if len(study.calibration):
+            md += _calibration_section(study.calibration, out)
     else:
         md += ["The bundled reference has no impacts yet (`drft dem reference` computes them)."]
-    md += _map_section(ref, out, fmt, log)
+    md += _map_section(study, out, fmt)
 
     # 5. alpha / lambda from plate drag.
-    md += ["", "## 5. alpha and lambda from plate drag (Table alpha_lambda)", ""]
-    pr, rec, beds = ref["plate_runs"], ref["plate_records"], ref["beds"]
-    rows, plate_fits = [], {}
-    for (grav, gs), runs in (pr.groupby(["gravity", "gamma_s"]) if len(pr) else []):
-        bed = beds[beds["bed_id"] == runs["bed_id"].iloc[0]]
-        rho_c = float(bed["packing_fraction"].iloc[0]) * drft.GRAIN_DENSITY if len(bed) else drft.GRAIN_DENSITY * 0.82
-        f = fitting.fit_plate(runs, rec, rho_c=rho_c)
-        plate_fits[f"{grav}, gamma_s = {gs:g} J/m^2"] = f
-        rows.append({"gravity": grav, "gamma_s": gs, "alpha_x_N_cm3": f["alpha_x"] / 1e6,
-                     "alpha_x_err": f["alpha_x_err"] / 1e6, "alpha_z_N_cm3": f["alpha_z"] / 1e6,
-                     "alpha_z_err": f["alpha_z_err"] / 1e6, "lambda": f["lambda"], "lambda_err": f["lambda_err"],
-                     "zeta_li2013_N_m3": f["zeta_li2013"], "runs": len(runs)})
-    paper = fitting.PAPER_ALPHA_LAMBDA.rename(columns={"alpha_x_N_cm3": "paper_alpha_x", "alpha_z_N_cm3": "paper_alpha_z",
-                                                       "lambda": "paper_lambda"})
-    ours = pd.DataFrame(rows, columns=["gravity", "gamma_s", "alpha_x_N_cm3", "alpha_x_err", "alpha_z_N_cm3",
-                                       "alpha_z_err", "lambda", "lambda_err", "zeta_li2013_N_m3", "runs"])
-    table = paper.merge(ours, on=["gravity", "gamma_s"], how="left")
+    table = study.alpha_lambda
     write_csv(out / "alpha_lambda.csv", table, {"alpha_x_N_cm3": "N/cm^3", "alpha_z_N_cm3": "N/cm^3",
                                                 "alpha_x_err": "N/cm^3", "alpha_z_err": "N/cm^3",
                                                 "paper_alpha_x": "N/cm^3", "paper_alpha_z": "N/cm^3",
                                                 "zeta_li2013_N_m3": "N/m^3"})
-    if plate_fits:
-        fig = figures.plate_fits(plate_fits)
+    if study.plate_fits:
+        fig = figures.plate_fits(study.plate_fits)
         save_figure(fig, out / f"plate_fits.{fmt}", dpi=130)
-        write_csv(out / "plate_fits.csv", fig.table,
-                  {"speed": "m/s", "depth": "m", "stress_x": "Pa", "stress_x_err": "Pa", "stress_z": "Pa",
-                   "stress_z_err": "Pa", "rho_v2": "Pa", "lambda_run": "-"})
-    md += ["Quasi-static alpha (F/A over centroid depth) and lambda ((F/A - alpha z)/(rho_c v^2)) from the bundled "
+        write_csv(out / "plate_fits.csv", fig.table, _PLATE_UNITS)
+    md += ["", "## 5. alpha and lambda from plate drag (Table alpha_lambda)", "",
+           "Quasi-static alpha (F/A over centroid depth) and lambda ((F/A - alpha z)/(rho_c v^2)) from the bundled "
            f"plate runs (`plate_fits.{fmt}`, `plate_fits.csv`), next to the paper's table (empty where the plate runs "
            "are not yet bundled):", "", _md_table(table)]
 
     # 6. sigma(gamma_s).
-    tt = fitting.tensile_table(ref["tensile_runs"]) if len(ref["tensile_runs"]) else pd.DataFrame(
-        columns=["gravity", "gamma_s", "sigma_dem", "sigma_paper_fit", "sigma_paper_listed"])
+    tt = study.tensile
     listed = pd.DataFrame({"gamma_s": drft.PAPER_GAMMA_S, "sigma_listed": drft.PAPER_SIGMA_LISTED,
                            "sigma_fit": [drft.tensile_strength_fit(g) for g in drft.PAPER_GAMMA_S]})
     write_csv(out / "sigma_gamma.csv", tt, {"gamma_s": "J/m^2", "sigma_dem": "Pa", "sigma_paper_fit": "Pa",
@@ -218,7 +440,7 @@ def reproduce(out: Path, *, quick: bool = False, fmt: str = "png", data_dir: Pat
            f"| 5 c* | scaled with g/g* | residual with c g/g*: `{rep['symbolic_residual_paper_text']}`; with c g*/g: 0 |",
            "| 6 restitution | 0.66 | " + _restitution_text() + " |",
            "| 7 bed | 6900 grains, 133 r x 70 r | 6900 discs of 1.2 mm fill ~200 r at 133 r wide |"]
-    md += ["", f"Wall time: {time.time() - t_start:.0f} s."]
+    md += ["", f"Compute time: {study.wall_s:.0f} s."]
     return write_text(out / "report.md", "\n".join(md) + "\n")
 
 
@@ -248,101 +470,48 @@ def _sigma_figure(tt: pd.DataFrame, path: Path) -> None:
     save_figure(fig, path, dpi=130)
 
 
-def _map_section(ref: dict, out: Path, fmt: str, log) -> list[str]:
+def _map_section(study: Study, out: Path, fmt: str) -> list[str]:
     from . import compare
 
     md = ["", "### DEM and DRFT behaviour maps", ""]
-    dmap = compare.dem_map_frame(ref)
+    dmap, mmap = study.dem_map, study.drft_map
     if dmap.empty:
         return md + ["No DEM map is bundled (`drft dem map` computes one)."]
-    log(f"DEM maps against DRFT ({len(dmap)} DEM impacts)")
-    mmap = compare.drft_map_like(dmap)
-    write_csv(out / "dem_map.csv", dmap, SWEEP_UNITS)
-    write_csv(out / "drft_map_on_dem_grid.csv", mmap, SWEEP_UNITS)
+    write_csv(out / "dem_map.csv", dmap, {**SWEEP_UNITS, "bond_c": "- (rho g a / c)",
+                                          "bond_dem": "- (rho g a^2 / gamma_s)", "speed_earth": "m/s"})
+    write_csv(out / "drft_map_on_dem_grid.csv", mmap, {**SWEEP_UNITS, "bond_c": "- (rho g a / c)"})
     save_figure(compare.map_comparison_figure(dmap, mmap), out / f"dem_vs_drft_maps.{fmt}", dpi=130)
-    agree = compare.map_agreement(dmap, mmap)
-    write_csv(out / "map_agreement.csv", agree, {"agreement": "- (fraction of cases)"})
-    # DEM and DRFT share the traction Bond number (not gamma_s, which DRFT reads off the fit).
-    bo = {"bond": lambda f: [f"{b:.4g}" for b in f["bond"]]}
-    crit = critical_angles(dmap.assign(**bo), by=("gravity", "bond"), per_speed=True).merge(
-        critical_angles(mmap.assign(**bo), by=("gravity", "bond"), per_speed=True), on=["gravity", "bond", "froude"],
-        suffixes=("_dem", "_drft"))
-    write_csv(out / "map_critical_angles.csv", crit, {"bond": "- (rho g a / c)", "critical_angle_deg_dem": "deg",
-                                                     "critical_angle_deg_drft": "deg"})
-    counts = pd.concat([dmap.assign(model="DEM"), mmap.assign(model="DRFT")]).assign(**bo).groupby(
-        ["model", "gravity", "bond"])["outcome"].value_counts().unstack(fill_value=0).reset_index()
-    missing = ref.get("map_provenance", {}).get("missing", [])
+    write_csv(out / "map_agreement.csv", study.agreement, {"agreement": "- (fraction of cases)",
+                                                           "bond_c": "- (rho g a / c)"})
+    write_csv(out / "map_critical_angles.csv", study.map_critical, {
+        "bond_c": "- (rho g a / c)", "critical_angle_deg_dem": "deg", "critical_angle_deg_drft": "deg"})
+    counts = _bond_text(pd.concat([dmap.assign(model="DEM"), mmap.assign(model="DRFT")]), "bond_c").groupby(
+        ["model", "gravity", "bond_c"])["outcome"].value_counts().unstack(fill_value=0).reset_index()
+    missing = study.ref.get("map_provenance", {}).get("missing", [])
     md += ["Paper: behaviour maps from DRFT only, with a critical angle of about 50 deg on Earth and the Moon; "
            "it never maps the DEM. This project's "
            f"DEM maps (`drft dem map`; the beds above, {len(dmap)} impacts) next to DRFT on "
            f"the same grid (`dem_vs_drft_maps.{fmt}`, tables `dem_map.csv`, `drft_map_on_dem_grid.csv`). "
+           "DEM and DRFT share the traction Bond number `bond_c` (not gamma_s, which DRFT reads off the fit). "
            "Outcome counts:", "", _md_table(counts), "",
            "Agreement (fraction of cases with the same outcome): DEM against DRFT per gravity, and each model "
            "between gravities at equal Froude number and angle (1 means the model collapses):", "",
-           _md_table(agree), "", "Critical angle [deg] per Froude number (lowest angle from which every case up to the top is a "
-           "full-stop; NaN: the top angle is not a full-stop):", "", _md_table(crit)]
+           _md_table(study.agreement), "", "Critical angle [deg] per Froude number (lowest angle from which every case "
+           "up to the top is a full-stop; NaN: the top angle is not a full-stop):", "", _md_table(study.map_critical)]
     if missing:
         md += ["", f"Map cases not yet computed ({len(missing)}): " + "; ".join(missing[:8])
                + (" ..." if len(missing) > 8 else "")]
     return md
 
 
-#: The Bond-scaled hypothesis passes when one shared k fits all gravities with an rms no
-#: larger than this factor times the rms of separate per-gravity fits (which it can never beat).
-JOINT_FIT_TOLERANCE = 1.5
-#: A per-gravity fit with a larger rms position residual [a] does not describe its DEM run:
-#: the joint test is then moot.
-GOOD_FIT_RMS = 0.5
-
-
-def _calibration_section(d: pd.DataFrame, traj: pd.DataFrame, out: Path, log) -> list[str]:
-    from .calibration import TargetTrajectory, calibrate, to_si
-
-    log("differentiable calibration against the DEM")
-    d = d[d["location"] == d["location"].min()]  # one impact per (gravity, Bond): the disagreement case
-    rows, verdicts = [], []
-    for bond, grp in d.groupby("bond"):
-        targets = []
-        for _, r in grp.iterrows():
-            t = traj[traj["run_id"] == r["run_id"]]
-            targets.append((r["gravity"], float(r["g"]),
-                            TargetTrajectory.from_table(t["t"].to_numpy(), t["x"].to_numpy(), t["z"].to_numpy(),
-                                                        t["u"].to_numpy(), t["w"].to_numpy(),
-                                                        radius=float(r["radius"]), g=float(r["g"]))))
-        cohesionless = math.isinf(bond)
-        c = 0.0 if cohesionless else drft.tensile_strength_fit(drft.gamma_s_from_bond(bond, drft.GRAVITY["bennu"]))
-        # Start from the default medium with the Bennu-scale cohesion; a cohesionless bed keeps c = 0.
-        k0 = drft.coefficients(drft.Impactor(), drft.Medium(cohesion=c), drft.GRAVITY["bennu"])
-        fixed = ("k_coh",) if cohesionless else ()
-        per = []
-        for name, g, tg in targets:
-            log(f"  calibrating Bo {bond:.3g} {name}")
-            f = calibrate([tg], k0, fixed=fixed, max_steps=60, tol=1e-4)
-            per.append(f["rms"])
-            rows.append({"bond": bond, "fit": name, **f, **to_si(f["k_alpha"], f["k_lam"], f["k_coh"], g=g)})
-        if len(targets) > 1:
-            log(f"  calibrating Bo {bond:.3g} jointly")
-            f = calibrate([tg for _, _, tg in targets], k0, fixed=fixed, max_steps=60, tol=1e-4)
-            rows.append({"bond": bond, "fit": "joint", **f,
-                         **to_si(f["k_alpha"], f["k_lam"], f["k_coh"], g=drft.EARTH_GRAVITY)})
-            separate = float(np.sqrt(np.mean(np.square(per))))
-            ratio = f["rms"] / separate
-            if not all(np.isfinite(per)) or max(per) > GOOD_FIT_RMS:
-                verdict = "DRFT does not fit every gravity even alone"
-            elif ratio <= JOINT_FIT_TOLERANCE:
-                verdict = "one Bond-scaled set fits all gravities"
-            else:
-                verdict = "each gravity needs its own set"
-            verdicts.append({"bond": bond, "gravities": ",".join(n for n, _, _ in targets),
-                             "rms_worst_single_a": max(per), "rms_separate_a": separate, "rms_joint_a": f["rms"],
-                             "ratio": ratio, "verdict": verdict})
-    cal = pd.DataFrame(rows)
-    write_csv(out / "calibration.csv", cal, {"rms": "a", "zeta_earth": "N/m^3", "alpha_x": "N/m^3 (at the fit's g; "
-                                             "joint: Earth)", "cohesion": "Pa (at the fit's g; joint: Earth)"})
-    ver = pd.DataFrame(verdicts)
-    write_csv(out / "calibration_verdict.csv", ver, {"rms_worst_single_a": "a", "rms_separate_a": "a",
-                                                     "rms_joint_a": "a"})
-    show = cal[["bond", "fit", "k_alpha", "k_lam", "k_coh", "alpha_x", "lambda", "cohesion", "rms", "converged"]]
+def _calibration_section(cal: pd.DataFrame, out: Path) -> list[str]:
+    write_csv(out / "calibration.csv", cal, {"bond_dem": "- (rho g a^2 / gamma_s)", "rms": "a",
+                                             "zeta_earth": "N/m^3", "alpha_x": "N/m^3 (at the fit's g; joint: Earth)",
+                                             "cohesion": "Pa (at the fit's g; joint: Earth)"})
+    ver = calibration_verdicts(cal)
+    write_csv(out / "calibration_verdict.csv", ver, {"bond_dem": "- (rho g a^2 / gamma_s)", "rms_worst_single_a": "a",
+                                                     "rms_separate_a": "a", "rms_joint_a": "a"})
+    show = cal[["bond_dem", "fit", "k_alpha", "k_lam", "k_coh", "alpha_x", "lambda", "cohesion", "rms", "converged"]]
     return ["", "### Differentiable calibration", "",
             "k_alpha, k_lam, k_coh fitted to the DEM centre positions by Levenberg-Marquardt with forward-mode "
             "derivatives through diffrax (k_coh held at 0 for the cohesionless bed), per gravity and jointly: one "

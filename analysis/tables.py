@@ -22,7 +22,7 @@ SWEEP_UNITS = {
     "angle_deg": "deg",
     "cohesion": "Pa",
     "gamma_s": "J/m^2 (paper tensile fit sigma(gamma_s) = cohesion)",
-    "bond": "- (rho g a / c)",
+    "bond_c": "- (traction Bond number rho g a / c; inf: no cohesion)",
     "outcome": "",
     "status": "",
     "t_end": "s",
@@ -52,7 +52,7 @@ SWEEP_SCHEMA = Schema("sweep (behaviour map)", (
     _sweep_column("gamma_s", lo=0.0),
     _sweep_column("outcome", "category", choices=tuple(drft.OUTCOMES)),
     _sweep_column("cohesion", lo=0.0, **_OPTIONAL),
-    _sweep_column("bond", lo=0.0, lo_open=True, inf_ok=True, **_OPTIONAL),
+    _sweep_column("bond_c", lo=0.0, lo_open=True, inf_ok=True, **_OPTIONAL),
     _sweep_column("status", "text", **_OPTIONAL),
     _sweep_column("t_end", lo=0.0, **_OPTIONAL),
     _sweep_column("max_depth", **_OPTIONAL),
@@ -79,7 +79,7 @@ def sweep_frame(result: drft.SweepResult) -> pd.DataFrame:
             "angle_deg": result.angle_deg,
             "cohesion": result.cohesion,
             "gamma_s": [drft.gamma_s_from_tensile_strength(c) for c in result.cohesion],
-            "bond": [drft.traction_bond(c, g, result.radius) for c, g in zip(result.cohesion, result.g, strict=True)],
+            "bond_c": [drft.traction_bond(c, g, result.radius) for c, g in zip(result.cohesion, result.g, strict=True)],
             "outcome": result.outcome.astype(str),
             "status": result.status.astype(str),
             "t_end": result.t_end,
@@ -98,17 +98,19 @@ def run_sweep(*args, progress: bool = False, **kwargs) -> pd.DataFrame:
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=None, unit="traj", desc="sweep")
+        bars: list = []  # made at the first tick: a sweep refused up front prints no empty bar
 
         def tick(done: int, total: int) -> None:
-            bar.total = total
-            bar.n = done
-            bar.refresh()
+            if not bars:
+                bars.append(tqdm(total=total, unit="traj", desc="sweep"))
+            bars[0].n = done
+            bars[0].refresh()
 
         try:
             return sweep_frame(drft.sweep(*args, progress=tick, **kwargs))
         finally:
-            bar.close()
+            for bar in bars:
+                bar.close()
     return sweep_frame(drft.sweep(*args, **kwargs))
 
 

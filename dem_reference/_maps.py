@@ -105,13 +105,12 @@ class MapPlan:
         return self.reference.gamma_s(gravity, self.bennu_gamma_s)
 
 
-#: The bundled maps: cohesionless at Earth and Moon on a 5 x 6 grid, then a cheaper 3 x 3
-#: grid at Bo = 9.37e-5 (gamma_s 0.1 J/m^2 on Bennu; cohesive Earth steps are 7x shorter)
-#: at Earth, Moon and Bennu (Bennu impacts take 10 to 15 minutes each on 2 cores).
+#: The bundled maps: cohesionless Earth and Moon on a 4 x 3 sub-grid of the paper's
+#: speeds and angles, every cell at the paper's three impact locations (72 impacts, about
+#: 80 minutes of 2 cores; `plan_map(PAPER_MAP_PLANS)` gives the cost of the full maps).
 MAP_PLANS: tuple[MapPlan, ...] = (
-    MapPlan(),
-    MapPlan(gravities=("earth", "moon", "bennu"), bennu_gamma_s=0.1, speeds_earth=(1.0, 2.0, 4.5),
-            angles_deg=(20.0, 40.0, 60.0)),
+    MapPlan(gravities=("earth", "moon"), gamma_s=0.0, speeds_earth=(1.0, 2.5, 4.5, 6.5),
+            angles_deg=(20.0, 40.0, 60.0), locations=(0.3, 0.55, 0.8)),
 )
 
 

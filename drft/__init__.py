@@ -47,7 +47,16 @@ from ._presets import (
     traction_from_bond,
 )
 from ._simulate import BatchResult, Trajectory, drft_contact, simulate, simulate_batch
-from ._solver import STATUS, Coefficients, coefficients, evaluate_dense, initial_state, make_solver, tractions
+from ._solver import (
+    STATUS,
+    Coefficients,
+    coefficients,
+    evaluate_dense,
+    initial_state,
+    make_solver,
+    tractions,
+    vector_field,
+)
 from ._sweep import PAPER_ANGLES, PAPER_SPEEDS, SweepResult, sweep, sweep_convergence
 
 __version__ = "0.1.0"
@@ -108,4 +117,5 @@ __all__ = [
     "traction_bond",
     "traction_from_bond",
     "tractions",
+    "vector_field",
 ]

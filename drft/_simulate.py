@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import concurrent.futures
 import functools
+import os
 import math
 from collections.abc import Callable, Sequence
 
@@ -29,6 +31,8 @@ from ._solver import (
 __all__ = ["Trajectory", "BatchResult", "simulate", "simulate_batch", "solver_for", "drft_contact", "classify_drft",
            "MAX_ROWS"]
 
+#: Concurrent parts of a batch without samples (`DRFT_THREADS`, default: up to 2 cores).
+_POOL_THREADS = int(os.environ.get("DRFT_THREADS", min(2, os.cpu_count() or 1)))
 #: Most rows `simulate` writes for a user time step.
 MAX_ROWS = 1_000_000
 
@@ -292,13 +296,26 @@ def pool_solver_for(alpha_model: str | Callable, settings: SolverSettings, stop_
 def _pool_batch(y0, o0, ks, order, alpha_model, settings, thr, stop_when_decided, width, progress) -> BatchResult:
     """`simulate_batch` without samples: one call of the refilling solver, rows in `order`."""
     b = len(y0)
-    # Padded to a power of two (at least 256 rows) so that few shapes compile.
-    size = max(256, 1 << (b - 1).bit_length())
-    pad = np.concatenate([order, np.full(size - b, order[-1])])
     solve = pool_solver_for(alpha_model, settings, bool(stop_when_decided), int(width))
-    kk = Coefficients(*(jnp.asarray(q[pad]) for q in ks))
-    t_end, y_end, status, steps, obs = (np.asarray(q)[:b] for q in solve(jnp.asarray(y0[pad]), jnp.asarray(o0[pad]),
-                                                                           kk, thr, jnp.asarray(b, jnp.int32)))
+    n_par = max(1, min(_POOL_THREADS, b // (4 * width)))
+    parts = [order[i::n_par] for i in range(n_par)]
+
+    def run(rows):
+        m = len(rows)
+        # Padded to a power of two (at least 256 rows) so that few shapes compile.
+        size = max(256, 1 << (m - 1).bit_length())
+        pad = np.concatenate([rows, np.full(size - m, rows[-1])])
+        kk = Coefficients(*(jnp.asarray(q[pad]) for q in ks))
+        out = solve(jnp.asarray(y0[pad]), jnp.asarray(o0[pad]), kk, thr, jnp.asarray(m, jnp.int32))
+        return [np.asarray(q)[:m] for q in out]
+
+    if n_par == 1:
+        results = [run(parts[0])]
+    else:  # XLA releases the GIL: the parts run on separate cores
+        with concurrent.futures.ThreadPoolExecutor(n_par) as ex:
+            results = list(ex.map(run, parts))
+    t_end, y_end, status, steps, obs = (np.concatenate(q) for q in zip(*results, strict=True))
+    order = np.concatenate(parts)
     inv = np.empty(b, dtype=int)
     inv[order] = np.arange(b)
     if progress is not None:

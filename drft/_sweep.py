@@ -62,6 +62,17 @@ class SweepResult(eqx.Module):
     batch: BatchResult
 
 
+def _queue_order(y0: np.ndarray, k_coh: np.ndarray) -> np.ndarray:
+    """Queue order of the refilling batch solver: the longest trajectories first.
+
+    Only the final drain of the queue leaves slots idle, so what matters is that its last
+    rows are short. The step counts of the paper's grid vary little (most 80-240), the
+    strongest trend being cohesion (a cohesive low-gravity bed takes the most steps): rows
+    by decreasing k_coh, then decreasing speed.
+    """
+    return np.lexsort((-np.hypot(y0[:, 3], y0[:, 4]), -np.asarray(k_coh)))
+
+
 def sweep(
     gravities: Sequence[str | float] = ("earth", "moon", "bennu"),
     cohesions: Sequence[float] = (0.0,),
@@ -117,13 +128,15 @@ def sweep(
                     rows.append((g, v, ang, c_here))
     arr = np.array(rows)
     y0 = np.stack([initial_state(impactor, g, v, ang, start=start) for g, v, ang, _ in rows])
-    ks = [coefficients(impactor, eqx.tree_at(lambda m: m.cohesion, medium, c), g) for g, _, _, c in rows]
-    k = Coefficients(
-        np.array([float(q.k_alpha) for q in ks]),
-        np.array([float(q.k_lam) for q in ks]),
-        np.array([float(q.k_coh) for q in ks]),
-    )
-    order = np.lexsort((np.hypot(y0[:, 3], y0[:, 4]), np.asarray(k.k_coh)))
+    # The groups depend on (gravity, cohesion) only: one `coefficients` call per pair.
+    groups = {}
+    for g, _, _, c in rows:
+        if (g, c) not in groups:
+            q = coefficients(impactor, eqx.tree_at(lambda m: m.cohesion, medium, c), g)
+            groups[g, c] = (float(q.k_alpha), float(q.k_lam), float(q.k_coh))
+    kq = np.array([groups[g, c] for g, _, _, c in rows])
+    k = Coefficients(kq[:, 0], kq[:, 1], kq[:, 2])
+    order = _queue_order(y0, kq[:, 2]) if not samples else np.lexsort((np.hypot(y0[:, 3], y0[:, 4]), kq[:, 2]))
     batch = simulate_batch(y0, k, alpha_model=medium.alpha_model, settings=settings, thresholds=thresholds,
                            stop_when_decided=stop_when_decided, samples=samples, chunk=chunk, order=order, progress=progress)
     a = impactor.radius

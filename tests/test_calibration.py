@@ -26,7 +26,7 @@ def test_gradient_matches_finite_differences(target):
     p = jnp.log(jnp.array([k.k_alpha, k.k_lam, k.k_coh])) + 0.1
 
     def loss(q):
-        return jnp.sum(residuals(q, [short], rtol=1e-12, atol=1e-14) ** 2)
+        return jnp.sum(residuals(q, [short], settings=drft.SolverSettings(rtol=1e-12, atol=1e-14, max_steps=20000)) ** 2)
 
     grad = jax.grad(loss)(p)
     eps = 1e-5
@@ -39,7 +39,7 @@ def test_gradient_matches_finite_differences(target):
 def test_recovers_known_coefficients(target):
     tg, k = target
     k0 = drft.Coefficients(k.k_alpha * 1.5, k.k_lam * 0.6, k.k_coh * 2)
-    fit = calibrate([tg], k0, max_steps=40)
+    fit = calibrate([tg], k0, max_iterations=40)
     assert fit["converged"]
     assert fit["k_alpha"] == pytest.approx(float(k.k_alpha), rel=1e-3)
     assert fit["k_lam"] == pytest.approx(float(k.k_lam), rel=1e-3)
@@ -77,7 +77,7 @@ def test_fixed_zero_cohesion_recovers_a_cohesionless_trajectory():
     tg = TargetTrajectory.from_table(tr.t[:n], tr.state[:n, 0], tr.state[:n, 1], tr.state[:n, 3], tr.state[:n, 4],
                                      radius=tr.radius, g=tr.g)
     k = drft.coefficients(imp, med, tr.g)
-    fit = calibrate([tg], drft.Coefficients(k.k_alpha * 1.4, k.k_lam * 0.7, 0.0), fixed=("k_coh",), max_steps=40)
+    fit = calibrate([tg], drft.Coefficients(k.k_alpha * 1.4, k.k_lam * 0.7, 0.0), fixed=("k_coh",), max_iterations=40)
     assert fit["converged"] and fit["k_coh"] == 0.0
     assert fit["k_alpha"] == pytest.approx(float(k.k_alpha), rel=1e-3)
     assert fit["k_lam"] == pytest.approx(float(k.k_lam), rel=1e-3)
@@ -88,7 +88,7 @@ def test_failed_solve_gives_the_failed_position_not_an_error(target):
 
     tg, k = target
     p = jnp.log(jnp.array([k.k_alpha, k.k_lam, k.k_coh]))
-    xz = positions(p, tg, max_steps=3)
+    xz = positions(p, tg, settings=drft.SolverSettings(max_steps=3))
     assert bool(jnp.all(xz == FAILED_POSITION))
 
 
@@ -102,3 +102,21 @@ def test_from_table_takes_pandas_columns_with_any_index():
     np.testing.assert_allclose(tg.t, (t.t.to_numpy() - 1.0) / np.sqrt(0.01 / 9.81))
     np.testing.assert_allclose(tg.xz[:, 0], (t.x.to_numpy() - 0.5) / 0.01)
     assert float(tg.y0[3]) == pytest.approx(1.0 / np.sqrt(9.81 * 0.01))
+
+
+def test_calibration_integrates_drfts_own_vector_field(target):
+    """One vector field: the fit's positions at the true k are drft.simulate's trajectory."""
+    from analysis.calibration import positions
+
+    tg, k = target
+    p = jnp.log(jnp.array([k.k_alpha, k.k_lam, k.k_coh]))
+    xz = positions(p, tg, settings=drft.SolverSettings(rtol=1e-10, atol=1e-12))
+    # The target is drft.simulate at rtol 1e-6: agreement to its accuracy, not to the fit's.
+    assert float(jnp.max(jnp.abs(xz - tg.xz))) < 1e-4
+
+
+def test_max_steps_is_a_deprecated_alias_of_max_iterations(target):
+    tg, k = target
+    with pytest.warns(DeprecationWarning, match="max_iterations"):
+        fit = calibrate([tg], k, max_steps=1)
+    assert fit["iterations"] <= 1

@@ -1,5 +1,6 @@
 """Command-line contracts, through `main([...])`."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -10,10 +11,15 @@ import drft
 from analysis.cli import main
 
 
+def strict_json(text: str):
+    """Parse JSON, refusing NaN / Infinity (which `json.loads` accepts by default)."""
+    return json.loads(text, parse_constant=lambda c: (_ for _ in ()).throw(ValueError(c)))
+
+
 def test_simulate_json_and_csv(tmp_path, capsys):
     out = tmp_path / "traj.csv"
     assert main(["simulate", "--gravity", "moon", "--froude", "5.5", "--angle", "20", "--out", str(out), "--json"]) == 0
-    info = json.loads(capsys.readouterr().out)
+    info = strict_json(capsys.readouterr().out)
     assert {"outcome", "t_end", "max_depth"} <= set(info)
     assert info["outcome"] in drft.OUTCOMES
     df = pd.read_csv(out)
@@ -37,27 +43,27 @@ def test_simulate_text_summary(capsys):
 
 def test_bond_sets_cohesion(capsys):
     assert main(["simulate", "--gravity", "bennu", "--froude", "5", "--angle", "30", "--bond", "2.0", "--json"]) == 0
-    info = json.loads(capsys.readouterr().out)
+    info = strict_json(capsys.readouterr().out)
     assert info["cohesion"] == pytest.approx(drft.traction_from_bond(2.0, drft.GRAVITY["bennu"]))
 
 
 @pytest.mark.parametrize(
     "argv, needle",
     [
-        (["simulate", "--speed", "1", "--angle", "95"], "angle_deg = 95.0"),
-        (["simulate", "--speed", "1", "--angle", "0"], "angle_deg = 0.0"),
-        (["simulate", "--speed", "-1", "--angle", "30"], "speed = -1.0"),
-        (["simulate", "--speed", "nan", "--angle", "30"], "speed = nan"),
-        (["simulate", "--speed", "inf", "--angle", "30"], "speed = inf"),
-        (["simulate", "--gravity", "mars", "--speed", "1", "--angle", "30"], "gravity = 'mars'"),
-        (["simulate", "--gravity", "0", "--speed", "1", "--angle", "30"], "gravity = 0.0"),
-        (["simulate", "--speed", "1", "--angle", "30", "--packing", "1.2"], "packing = 1.2"),
-        (["simulate", "--speed", "1", "--angle", "30", "--packing", "0"], "packing = 0.0"),
-        (["simulate", "--speed", "1", "--angle", "30", "--radius", "-0.01"], "radius = -0.01"),
-        (["simulate", "--speed", "1", "--angle", "30", "--density", "0"], "density = 0.0"),
+        (["simulate", "--speed", "1", "--angle", "95"], "--angle = 95.0"),
+        (["simulate", "--speed", "1", "--angle", "0"], "--angle = 0.0"),
+        (["simulate", "--speed", "-1", "--angle", "30"], "--speed = -1.0"),
+        (["simulate", "--speed", "nan", "--angle", "30"], "--speed = nan"),
+        (["simulate", "--speed", "inf", "--angle", "30"], "--speed = inf"),
+        (["simulate", "--gravity", "mars", "--speed", "1", "--angle", "30"], "--gravity = 'mars'"),
+        (["simulate", "--gravity", "0", "--speed", "1", "--angle", "30"], "--gravity = 0.0"),
+        (["simulate", "--speed", "1", "--angle", "30", "--packing", "1.2"], "--packing = 1.2"),
+        (["simulate", "--speed", "1", "--angle", "30", "--packing", "0"], "--packing = 0.0"),
+        (["simulate", "--speed", "1", "--angle", "30", "--radius", "-0.01"], "--radius = -0.01"),
+        (["simulate", "--speed", "1", "--angle", "30", "--density", "0"], "--density = 0.0"),
         (["simulate", "--speed", "1", "--angle", "30", "--cohesion", "1", "--bond", "2"], "not allowed with"),
         (["simulate", "--speed", "1", "--froude", "2", "--angle", "30"], "not allowed with"),
-        (["simulate", "--speed", "1", "--angle", "30", "--cohesion", "-5"], "cohesion = -5.0"),
+        (["simulate", "--speed", "1", "--angle", "30", "--cohesion", "-5"], "--cohesion = -5.0"),
         (["simulate", "--angle", "30"], "required"),
     ],
 )
@@ -87,7 +93,7 @@ def test_sweep_writes_the_grid(tmp_path, capsys):
 
 def test_scaling_json(capsys):
     assert main(["scaling", "--json", "--froude", "6", "--angle", "35", "--cohesion", "100"]) == 0
-    rep = json.loads(capsys.readouterr().out)
+    rep = strict_json(capsys.readouterr().out)
     assert rep["symbolic_residual"] == "0"
     assert rep["symbolic_residual_unscaled"] != "0"
     assert rep["max_deviation"] < 1e-5 < 0.1 < rep["max_deviation_unscaled"]
@@ -107,15 +113,17 @@ def test_map_from_csv_and_contours(tmp_path, capsys):
 
 def test_dem_summary_json(capsys):
     assert main(["dem", "summary", "--json"]) == 0
-    s = json.loads(capsys.readouterr().out)
-    assert s["impacts"] and {"g", "bond", "gamma_s", "location", "outcome", "rows"} <= set(s["impacts"][0])
+    s = strict_json(capsys.readouterr().out)
+    assert s["impacts"] and {"g", "bond_dem", "gamma_s", "location", "outcome", "rows"} <= set(s["impacts"][0])
+    # An infinite DEM Bond number (cohesionless bed) is null in strict JSON.
+    assert all((i["bond_dem"] is None) == (i["gamma_s"] == 0) for i in s["impacts"])
     assert all("packing_fraction" in b for b in s["beds"])
     assert 0.9 < s["restitution"]["1"] < 1.0
 
 
 def test_dem_reference_bad_ranks(capsys):
     assert main(["dem", "reference", "--ranks", "0"]) == 2
-    assert "ranks = 0" in capsys.readouterr().err
+    assert "--ranks = 0 is invalid" in capsys.readouterr().err
 
 
 def test_dem_map_export_only_lists_what_is_missing(tmp_path, monkeypatch, capsys):
@@ -124,7 +132,8 @@ def test_dem_map_export_only_lists_what_is_missing(tmp_path, monkeypatch, capsys
     monkeypatch.setenv("DRFT_DEM_CACHE", str(tmp_path / "empty-cache"))
     assert main(["dem", "map", "--export-only", "--gravity", "earth", "--out", str(tmp_path / "maps")]) == 0
     prov = json.loads((tmp_path / "maps" / "provenance.json").read_text())
-    assert len(prov["missing"]) == sum(len(p.speeds_earth) * len(p.angles_deg) for p in dem.MAP_PLANS)
+    earth_only = [dataclasses.replace(p, gravities=("earth",)) for p in dem.MAP_PLANS]
+    assert len(prov["missing"]) == sum(len(list(p.cases())) for p in earth_only)
     assert all(p["gravities"] == ["earth"] for p in prov["plans"])
     assert not (tmp_path / "empty-cache").exists()  # lookup only: nothing computed, no cache made
 
@@ -180,7 +189,7 @@ def test_fit_plate_cli(tmp_path, capsys):
     recs.to_csv(tmp_path / "recs.csv", index=False)
     assert main(["fit", "plate", str(tmp_path / "runs.csv"), str(tmp_path / "recs.csv"), "--rho-c", "2000",
                  "--json"]) == 0
-    f = json.loads(capsys.readouterr().out)
+    f = strict_json(capsys.readouterr().out)
     assert f["lambda"] == pytest.approx(0.9, rel=1e-3)
     assert main(["fit", "plate", str(tmp_path / "nope.csv"), str(tmp_path / "recs.csv")]) == 2
     assert "nope.csv" in capsys.readouterr().err
@@ -190,12 +199,12 @@ def test_simulate_dt_and_plot(tmp_path, capsys):
     out, fig = tmp_path / "t.csv", tmp_path / "t.svg"
     assert main(["simulate", "--gravity", "moon", "--speed", "1.628", "--angle", "35", "--alpha-model", "normal",
                  "--zeta", "3.36e6", "--dt", "0.002", "--out", str(out), "--plot", str(fig), "--json"]) == 0
-    info = json.loads(capsys.readouterr().out)
+    info = strict_json(capsys.readouterr().out)
     df = pd.read_csv(out)
     assert np.allclose(np.diff(df["t"])[:-1], 0.002) and df["t"].iloc[-1] == pytest.approx(info["t_end"])
     assert fig.exists() and fig.read_text().startswith("<?xml")
     assert main(["simulate", "--speed", "1", "--angle", "30", "--dt", "-1"]) == 2
-    assert "dt = -1.0" in capsys.readouterr().err
+    assert "--dt = -1.0" in capsys.readouterr().err
 
 
 def test_sweep_any_grid(tmp_path, capsys):
@@ -212,7 +221,7 @@ def test_sweep_any_grid(tmp_path, capsys):
     assert df2["speed"].iloc[0] == pytest.approx(drft.froude_scaled_speed(2.0, drft.GRAVITY["moon"]))
     assert df2["status"].iloc[0] != "decided"
     assert main(["sweep", "--froude", "5", "--angles", "95", "--out", str(out2)]) == 2
-    assert "angle_deg = 95.0" in capsys.readouterr().err
+    assert "--angles = 95.0" in capsys.readouterr().err
 
 
 def test_contours_of_own_cases_and_csv(tmp_path, capsys):

@@ -7,7 +7,7 @@ from analysis.compare import map_agreement, map_comparison_figure
 
 def _frame(gravity, g, outcomes):
     rows = [{"gravity": gravity, "g": g, "froude": fr, "angle_deg": ang, "speed": fr * 0.1, "gamma_s": 0.0,
-             "cohesion": 0.0, "bond": float("inf"), "outcome": o} for (fr, ang), o in outcomes.items()]
+             "cohesion": 0.0, "bond_c": float("inf"), "outcome": o} for (fr, ang), o in outcomes.items()]
     return pd.DataFrame(rows)
 
 
@@ -46,10 +46,29 @@ def test_side_by_side_figure_has_a_column_per_model():
 
 
 def test_cases_of_different_bond_numbers_are_never_compared():
-    cohesive = _frame("moon", 1.62, _on_grid(["full-stop"] * 4)).assign(bond=1e-4)
+    cohesive = _frame("moon", 1.62, _on_grid(["full-stop"] * 4)).assign(bond_c=1e-4)
     dem = pd.concat([_frame("earth", 9.81, _on_grid(["roll-out"] * 4)), cohesive])
     a = map_agreement(dem, dem)
     # The two Bond numbers are separate rows, and no gravity pair shares one: no collapse rows.
     assert not (a["comparison"] == "collapse DEM").any()
-    assert sorted(a.loc[a["comparison"] == "DEM vs DRFT", "bond"]) == [1e-4, float("inf")]
+    assert sorted(a.loc[a["comparison"] == "DEM vs DRFT", "bond_c"]) == [1e-4, float("inf")]
     assert (a["agreement"] == 1.0).all()
+
+
+def test_older_sweep_tables_with_bond_are_read_as_bond_c():
+    dem = _frame("earth", 9.81, _on_grid(["roll-out"] * 4)).rename(columns={"bond_c": "bond"})
+    a = map_agreement(dem, dem)
+    assert list(a.columns) == ["comparison", "gravity", "bond_c", "cases", "agreement"]
+    assert a.loc[0, "bond_c"] == float("inf") and a.loc[0, "agreement"] == 1.0
+
+
+def test_dem_map_frame_names_both_bond_numbers():
+    import dem_reference as dem
+    from analysis.compare import dem_map_frame
+
+    ref = dem.load_reference(dem.DATA_DIR)
+    m = dem_map_frame(ref)
+    assert "bond" not in m.columns and {"bond_c", "bond_dem"} <= set(m.columns)
+    cohesionless = m["gamma_s"] == 0
+    assert (m.loc[cohesionless, "bond_dem"] == float("inf")).all() and (m.loc[cohesionless, "bond_c"] == float("inf")).all()
+    assert "bond_dem" in ref["impact_runs"].columns and "bond" not in ref["impact_runs"].columns

@@ -134,7 +134,7 @@ def test_dem_cohesionless_earth_disagreement_case_is_a_full_stop():
 
     ref = dem.load_reference(dem.DATA_DIR)
     runs = ref["impact_runs"]
-    sel = runs[(runs["gravity"] == "earth") & np.isinf(runs["bond"].astype(float))]
+    sel = runs[(runs["gravity"] == "earth") & np.isinf(runs["bond_dem"].astype(float))]
     assert len(sel) >= 2
     traj = ref["impact_trajectories"]
     for _, r in sel.iterrows():

@@ -9,7 +9,14 @@ import sympy as sp
 
 import drft
 from analysis import scaling, separation
-from analysis.figures import OUTCOME_COLOURS, behaviour_maps, depth_runout_maps, trajectory_contours
+from analysis.figures import (
+    OUTCOME_COLOURS,
+    behaviour_maps,
+    contour_trajectories,
+    depth_runout_maps,
+    separation_fits,
+    trajectory_contours,
+)
 
 
 def test_vertical_residual_is_exactly_zero_only_with_bond_scaling():
@@ -104,7 +111,8 @@ def test_behaviour_map_panels_colours_and_labels():
     df = pd.concat([_synthetic_map(0.5, 60.0, 0.8, 20.0, g=g) for g in (9.81, 6.27e-5)])
     df["gravity"] = np.where(df["g"] > 1, "earth", "bennu")
     df["froude"] = df["speed"] / np.sqrt(df["g"] * drft.IMPACTOR_RADIUS)
-    fig = behaviour_maps(df)
+    fits = separation_fits(df)
+    fig = behaviour_maps(df, fits=fits)
     axes = [ax for ax in fig.axes if ax.get_visible()]
     assert len(axes) == 2
     assert axes[0].get_title().startswith("earth")  # Earth on the top row
@@ -112,13 +120,14 @@ def test_behaviour_map_panels_colours_and_labels():
     labels = {t.get_text() for t in fig.legends[0].get_texts()}
     assert labels == set(OUTCOME_COLOURS) | {"no case"}  # hatched cells: no case there (a partial DEM map)
     assert any(line.get_label() == "published rc" for line in axes[0].get_lines())
-    assert len(fig.fits) == 4
+    assert len(fits) == 4 and set(fits["line"]) == {"rc", "ro"}
+    assert any(line.get_label() == "fitted rc" for line in axes[0].get_lines())
 
 
 def test_trajectory_contours_collapse_in_scaled_coordinates():
-    fig = trajectory_contours(cohesions_earth=(0.0, 1000.0))
+    tab = contour_trajectories(cohesions_earth=(0.0, 1000.0))
+    fig = trajectory_contours(tab)
     assert len(fig.axes) == 2
-    tab = fig.table
     for _, sub in tab.groupby("cohesion_earth"):
         e = sub[sub["gravity"] == "earth"]
         b = sub[sub["gravity"] == "bennu"]

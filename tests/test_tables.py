@@ -111,7 +111,7 @@ def _sweep_rows(n=6):
     speeds = np.linspace(1.0, 3.0, n)
     return pd.DataFrame({
         "g": 9.81, "gravity": "earth", "speed": speeds, "froude": speeds / np.sqrt(9.81 * drft.IMPACTOR_RADIUS),
-        "angle_deg": np.linspace(20.0, 70.0, n), "cohesion": 0.0, "gamma_s": 0.0, "bond": np.inf,
+        "angle_deg": np.linspace(20.0, 70.0, n), "cohesion": 0.0, "gamma_s": 0.0, "bond_c": np.inf,
         "outcome": [drft.OUTCOMES[i % 3] for i in range(n)], "status": "rest", "t_end": 0.1, "max_depth": 1e-3,
         "x_final": 0.05, "z_final": 0.0, "runout": [np.nan] + [0.01] * (n - 1), "n_steps": 100,
     })
@@ -123,7 +123,7 @@ def test_sweep_table_round_trips_through_write_csv(tmp_path):
     p = write_csv(tmp_path / "s.csv", df, SWEEP_UNITS)
     back = read_table(p, SWEEP_SCHEMA, parameter="--from-csv")
     pd.testing.assert_frame_equal(back, df, check_dtype=False)
-    assert back["n_steps"].dtype == np.int64 and back["bond"].iloc[0] == np.inf
+    assert back["n_steps"].dtype == np.int64 and back["bond_c"].iloc[0] == np.inf
 
 
 @pytest.mark.parametrize(("column", "value", "accepted"), [

@@ -1,0 +1,352 @@
+"""Every refused input of issue 13 through `main([...])`: exit 2, one line naming the flag, no traceback,
+nothing computed; strict JSON from every `--json`; the API checks behind them."""
+
+import json
+import math
+import shutil
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import drft
+from analysis import _io
+from analysis.cli import main
+
+
+def strict_json(text: str):
+    return json.loads(text, parse_constant=lambda c: (_ for _ in ()).throw(ValueError(c)))
+
+
+def refused(argv, capsys, *needles, code=2):
+    """Run `main(argv)`: the exit code, and one stderr line holding every needle."""
+    assert main([str(a) for a in argv]) == code
+    captured = capsys.readouterr()
+    err = captured.err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert "Traceback" not in err
+    for needle in needles:
+        assert needle in err, err
+    return err
+
+
+@pytest.fixture
+def no_compute(monkeypatch):
+    """Fail the test if anything is integrated or swept: inputs must be refused first."""
+    def boom(*a, **k):
+        raise AssertionError("computed before refusing the input")
+
+    monkeypatch.setattr(drft, "simulate", boom)
+    monkeypatch.setattr(drft, "sweep", boom)
+
+
+# ----------------------------------------------------------------------------- output paths
+
+@pytest.mark.parametrize("cmd", [["simulate", "--speed", "1", "--angle", "30", "--out"],
+                                 ["simulate", "--speed", "1", "--angle", "30", "--plot"],
+                                 ["sweep", "--froude", "5", "--angles", "30", "--out"]])
+def test_output_file_refused_before_computing(cmd, tmp_path, capsys, monkeypatch, no_compute):
+    flag = cmd[-1]
+    refused([*cmd, tmp_path], capsys, f"{flag} = '{tmp_path}'", "existing folder")
+    plain = tmp_path / "file.txt"
+    plain.write_text("x")
+    refused([*cmd, plain / "t.svg"], capsys, flag, "is a file")
+    monkeypatch.setattr(_io.os, "access", lambda *a, **k: False)  # as root nothing is unwritable: pretend
+    refused([*cmd, tmp_path / "t.svg"], capsys, flag, "not writable")
+
+
+def test_plot_format_refused(tmp_path, capsys, no_compute):
+    refused(["simulate", "--speed", "1", "--angle", "30", "--plot", tmp_path / "t.bmp"], capsys, "--plot", ".svg")
+
+
+@pytest.mark.parametrize("cmd", [["map", "--from-csv", "x.csv"], ["contours"], ["reproduce", "--quick"]])
+def test_output_folder_refused(cmd, tmp_path, capsys, no_compute):
+    plain = tmp_path / "file.txt"
+    plain.write_text("x")
+    refused([*cmd, "--out", plain], capsys, "--out", "existing file")
+    refused([*cmd, "--out", plain / "sub"], capsys, "--out", "is a file")
+
+
+@pytest.mark.parametrize("sub", ["reference", "map", "control"])
+def test_dem_paths_refused(sub, tmp_path, capsys, monkeypatch):
+    import dem_reference as dem
+
+    monkeypatch.setattr(dem, "run_reference", lambda *a, **k: pytest.fail("ran"))
+    monkeypatch.setattr(dem, "run_map", lambda *a, **k: pytest.fail("ran"))
+    plain = tmp_path / "file.txt"
+    plain.write_text("x")
+    refused(["dem", sub, "--cache", plain], capsys, "--cache", "existing file")
+    refused(["dem", sub, "--cache", plain / "c"], capsys, "--cache", "is a file")
+    refused(["dem", sub, "--export-only", "--cache", plain], capsys, "--cache", "existing file")
+    refused(["dem", sub, "--out", plain], capsys, "--out", "existing file")
+    monkeypatch.setattr(_io.os, "access", lambda *a, **k: False)
+    refused(["dem", sub, "--cache", tmp_path / "c"], capsys, "--cache", "not writable")
+
+
+# ----------------------------------------------------------------------------- input tables
+
+def _plate_tables(tmp_path):
+    runs = pd.DataFrame({"run_id": ["a", "b"], "speed": [0.01, 1.0], "height": [0.025, 0.025]})
+    recs = pd.concat([pd.DataFrame({"run_id": rid, "depth_centroid": 0.0145,
+                                    "fx": -(2e5 * 0.0145 + 0.9 * 2000 * v**2) * 0.025 * np.ones(50),
+                                    "fz": 1e3 * np.ones(50)}) for rid, v in (("a", 0.01), ("b", 1.0))])
+    runs.to_csv(tmp_path / "runs.csv", index=False)
+    recs.to_csv(tmp_path / "recs.csv", index=False)
+    return tmp_path / "runs.csv", tmp_path / "recs.csv"
+
+
+@pytest.mark.parametrize("content, needles", [
+    ("", ("RUNS", "empty file")),
+    ("run_id,velocity,height\na,0.1,0.02\n", ("RUNS", "missing column(s) speed")),
+    (b"\x00\x01binary", ("RUNS", "binary")),
+    ("run_id,speed,height\na,nan,0.02\n", ("RUNS", "row 1", "'speed'")),
+    ("run_id,speed,height\na,0.1,0\n", ("RUNS", "row 1", "'height'")),
+    ("run_id,speed,height\n,,\n", ("RUNS", "row 1")),
+    (None, ("RUNS", "folder")),
+])
+def test_fit_plate_refuses_bad_runs(content, needles, tmp_path, capsys):
+    runs, recs = _plate_tables(tmp_path)
+    if content is None:
+        runs = tmp_path / "adir"
+        runs.mkdir()
+    elif isinstance(content, bytes):
+        runs.write_bytes(content)
+    else:
+        runs.write_text(content)
+    refused(["fit", "plate", runs, recs], capsys, *needles)
+
+
+def test_fit_plate_refuses_bad_records_and_rho_c(tmp_path, capsys):
+    runs, recs = _plate_tables(tmp_path)
+    text = recs.read_text().splitlines()
+    recs.write_text("\n".join(text[:1] + [text[1].replace("0.0145", "nan", 1)] + text[2:]) + "\n")
+    refused(["fit", "plate", runs, recs], capsys, "RECORDS", "row 1", "'depth_centroid'")
+    runs, recs = _plate_tables(tmp_path)
+    refused(["fit", "plate", runs, recs, "--rho-c", "-1"], capsys, "--rho-c = -1.0")
+
+
+def test_fit_plate_json_is_strict(tmp_path, capsys):
+    runs, recs = _plate_tables(tmp_path)
+    pd.DataFrame({"run_id": ["a"], "speed": [0.01], "height": [0.025]}).to_csv(runs, index=False)
+    assert main(["fit", "plate", str(runs), str(recs), "--json"]) == 0  # one speed: lambda is NaN
+    f = strict_json(capsys.readouterr().out)
+    assert f["lambda"] is None and f["alpha_x"] > 0
+
+
+_MAP_HEADER = "g,gravity,speed,froude,angle_deg,gamma_s,outcome"
+_MAP_ROW = "9.81,earth,1.0,3.667,30,0,full-stop"
+
+
+@pytest.mark.parametrize("content, needles", [
+    (None, ("--from-csv", "an existing CSV file")),
+    ("", ("--from-csv", "empty file")),
+    (_MAP_HEADER + "\n", ("--from-csv", "a header and no rows")),
+    ("g,gravity,speed\n9.81,earth,1\n", ("--from-csv", "missing column(s)", "froude")),
+    (b"\x89PNG\x00\x00", ("--from-csv", "binary")),
+    (_MAP_HEADER + "\n" + _MAP_ROW + "\n9.81,earth,1.0\n", ("--from-csv", "line 3", "3 fields")),
+    (_MAP_HEADER + "\n" + _MAP_ROW.replace("earth", "") + "\n", ("--from-csv", "row 1", "'gravity'")),
+    (_MAP_HEADER + "\n" + _MAP_ROW.replace("full-stop", "banana") + "\n", ("--from-csv", "'banana'", "one of")),
+    (_MAP_HEADER + "\n" + _MAP_ROW + "\n" + _MAP_ROW[:14] + "\n", ("--from-csv", "line 3")),  # cut in half
+])
+def test_map_from_csv_refused(content, needles, tmp_path, capsys, no_compute):
+    path = tmp_path / "map.csv"
+    if isinstance(content, bytes):
+        path.write_bytes(content)
+    elif content is not None:
+        path.write_text(content)
+    refused(["map", "--from-csv", path, "--out", tmp_path / "m"], capsys, *needles)
+    assert not (tmp_path / "m").exists()
+
+
+# ----------------------------------------------------------------------------- values and flags
+
+@pytest.mark.parametrize("argv, needle", [
+    (["simulate", "--speed", "1", "--angle", "30", "--radius", "1e308"], "--radius = 1e+308"),
+    (["simulate", "--speed", "1", "--angle", "30", "--density", "1e308", "--radius", "1"], "--density = 1e+308"),
+    (["simulate", "--froude", "-1", "--angle", "30"], "--froude = -1.0"),
+    (["simulate", "--froude", "nan", "--angle", "30"], "--froude = nan"),
+    (["simulate", "--speed", "1", "--angle", "30", "--bond", "-1"], "--bond = -1.0"),
+    (["simulate", "--speed", "1", "--angle", "30", "--bond", "0"], "--bond = 0.0"),
+    (["simulate", "--speed", "1", "--angle", "30", "--lam", "nan"], "--lam = nan"),
+    (["simulate", "--speed", "1", "--angle", "30", "--zeta", "-1"], "--zeta = -1.0"),
+    (["contours", "--out", "OUT", "--froude", "-1"], "--froude = -1.0"),
+    (["contours", "--out", "OUT", "--speeds", "1", "--angles", "100"], "--angles = 100.0"),
+    (["contours", "--out", "OUT", "--froude", "5", "--angles", "30", "--bond", "-2"], "--bond = -2.0"),
+    (["contours", "--out", "OUT", "--outline-every", "nan"], "--outline-every = nan"),
+    (["scaling", "--froude", "nan"], "--froude = nan"),
+    (["scaling", "--angle", "0"], "--angle = 0.0"),
+    (["scaling", "--cohesion", "-1"], "--cohesion = -1.0"),
+    (['map', '--gamma-s', '-1', '--out', 'OUT'], '--gamma-s = -1.0 is invalid; accepted: [0, inf) J/m^2'),
+    (["dem", "reference", "--scheduler", "mpi"], "--scheduler = 'mpi'"),
+    (["dem", "map", "--scheduler", "tcp://nohostport"], "--scheduler = 'tcp://nohostport'"),
+    (["dem", "reference", "--scheduler", "slurm", "--cores", "4", "--memory", "8GB"], "--walltime = None"),
+    (["dem", "reference", "--workers", "2"], "--workers = 2 is invalid; accepted: only with --scheduler local"),
+    (["dem", "control", "--scheduler", "local", "--workers", "0"], "--workers = 0"),
+    (["dem", "map", "--scheduler", "local", "--queue", "q"], "--queue = 'q'"),
+])
+def test_values_name_the_flag(argv, needle, tmp_path, capsys, no_compute):
+    refused([str(a).replace("OUT", str(tmp_path)) for a in argv], capsys, needle)
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["map", "--gravity", "mars", "--out", "OUT"], "--gravity = 'mars'"),
+    (["sweep", "--froude", "0", "--angles", "30", "--out", "OUT/s.csv"], "--froude = 0.0"),
+    (["sweep", "--speeds", "-2", "--angles", "30", "--out", "OUT/s.csv"], "--speeds = -2.0"),
+    (["sweep", "--froude", "5", "--angles", "30", "--cohesion", "-1", "--out", "OUT/s.csv"], "--cohesion = -1.0"),
+])
+def test_sweep_values_name_the_flag(argv, needle, tmp_path, capsys):
+    # drft.sweep checks every case before the first integration (its own contract).
+    refused([str(a).replace("OUT", str(tmp_path)) for a in argv], capsys, needle)
+
+
+def test_dem_summary_refuses_missing_and_corrupt_data(tmp_path, capsys):
+    import dem_reference as dem
+
+    refused(["dem", "summary", "--data", tmp_path / "nope"], capsys, f"--data = '{tmp_path / 'nope'}'")
+    data = tmp_path / "data"
+    shutil.copytree(dem.DATA_DIR, data, ignore=shutil.ignore_patterns("*trajectories.csv", "*records.csv", "decks"))
+    (data / "provenance.json").write_text('{"missing": [1, 2')
+    refused(["dem", "summary", "--data", data, "--json"], capsys, "--data", "provenance.json", "invalid JSON")
+    (data / "provenance.json").write_text("{}")
+    (data / "impact_runs.csv").write_bytes(b"\xff\xfe\x00garbage")
+    refused(["dem", "summary", "--data", data], capsys, "--data", "impact_runs.csv")
+
+
+def test_simulate_huge_speed_json_is_strict_or_fails_cleanly(capsys):
+    code = main(["simulate", "--speed", "1e308", "--angle", "30", "--json"])
+    captured = capsys.readouterr()
+    if code == 0:
+        strict_json(captured.out)
+    else:
+        assert code == 1 and len(captured.err.strip().splitlines()) == 1 and "Traceback" not in captured.err
+
+
+def test_sweep_interrupt_says_nothing_was_written(tmp_path, capsys, monkeypatch):
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(drft, "sweep", interrupted)
+    assert main(["sweep", "--froude", "5", "--angles", "30", "--out", str(tmp_path / "s.csv"), "--no-progress"]) == 130
+    err = capsys.readouterr().err
+    assert "nothing was written" in err and "kept" not in err
+    assert not (tmp_path / "s.csv").exists()
+
+
+# ----------------------------------------------------------------------------- DEM scheduler wiring
+
+class _FakeClient:
+    def __init__(self):
+        self.closed = False
+        self.cluster = None
+
+    def close(self):
+        self.closed = True
+
+
+@pytest.mark.parametrize("sub", ["reference", "map", "control"])
+def test_dem_scheduler_builds_passes_and_closes_a_client(sub, tmp_path, capsys, monkeypatch):
+    import dem_reference as dem
+    from dem_reference import _graph
+
+    made, seen = [], {}
+
+    def make_client(scheduler, **kw):
+        made.append((scheduler, kw))
+        c = _FakeClient()
+        seen["client"] = c
+        return c
+
+    def run(plan, **kw):
+        seen.update(kw)
+        return []
+
+    monkeypatch.setattr(_graph, "make_client", make_client)
+    monkeypatch.setattr(dem, "run_reference", lambda plan, only=None, **kw: run(plan, only=only, **kw))
+    monkeypatch.setattr(dem, "run_map", run)
+    monkeypatch.setattr(dem, "export_reference", lambda *a, **k: {"missing": [], **k})
+    monkeypatch.setattr(dem, "export_map", lambda *a, **k: seen.update(export=k) or {"missing": []})
+    extra = ["--replace"] if sub == "map" else []
+    assert main(["dem", sub, "--scheduler", "local", "--workers", "3", "--ranks", "1", "--cache", str(tmp_path / "c"),
+                 "--out", str(tmp_path / "o"), *extra]) == 0
+    assert made == [("local", {"ranks": 1, "workers": 3, "queue": None, "cores": None, "memory": None,
+                               "walltime": None, "jobs": 1, "log": made[0][1]["log"]})]
+    assert seen["client"] is seen["client"] and seen["client"].closed
+    if sub == "control":
+        assert seen["only"] == ("control",)
+    if sub == "map":
+        assert seen["export"]["replace"] is True
+    # serial (the default): no client at all
+    made.clear()
+    assert main(["dem", sub, "--cache", str(tmp_path / "c"), "--out", str(tmp_path / "o")]) == 0
+    assert made == [] and seen["client"] is None
+    capsys.readouterr()
+
+
+def test_dem_control_without_library_filter_fails_cleanly(tmp_path, capsys, monkeypatch):
+    import dem_reference as dem
+
+    monkeypatch.setattr(dem, "run_reference", lambda plan, **kw: pytest.fail("ran the whole plan"))
+    refused(["dem", "control", "--cache", tmp_path / "c", "--out", tmp_path / "o"], capsys, "only=", code=1)
+
+
+def test_dem_map_export_refusal_is_one_line(tmp_path, monkeypatch, capsys):
+    import dem_reference as dem
+
+    monkeypatch.setenv("DRFT_DEM_CACHE", str(tmp_path / "empty-cache"))
+    maps = tmp_path / "maps"
+    shutil.copytree(dem.MAP_DIR, maps, ignore=shutil.ignore_patterns("map_trajectories.csv"))
+    refused(["dem", "map", "--export-only", "--out", maps], capsys, "would drop", "--replace", code=1)
+
+
+# ----------------------------------------------------------------------------- the API checks
+
+@pytest.mark.parametrize("call, name", [
+    (lambda: drft.froude(1, -9.81), "gravity"),
+    (lambda: drft.froude(-1, 9.81), "speed"),
+    (lambda: drft.speed_from_froude(math.nan, 9.81), "froude"),
+    (lambda: drft.speed_from_froude(1e308, 1e300), "froude"),
+    (lambda: drft.bond(-1, 9.81), "gamma_s"),
+    (lambda: drft.bond(0.1, 0.0), "gravity"),
+    (lambda: drft.gamma_s_from_bond(-math.inf, 9.81), "bond"),
+    (lambda: drft.traction_from_bond(math.nan, 9.81), "bond"),
+    (lambda: drft.traction_bond(-1.0, 9.81), "cohesion"),
+    (lambda: drft.tensile_strength_fit(-1), "gamma_s"),
+    (lambda: drft.froude_scaled_speed(True, 9.81), "speed_earth"),
+    (lambda: drft.Impactor(radius=1e308), "radius"),
+    (lambda: drft.Medium(packing=True), "packing"),
+    (lambda: drft.SolverSettings(n_save=True), "n_save"),
+    (lambda: drft.simulate(speed="2", angle_deg=30.0), "speed"),
+    (lambda: drft.simulate(speed=True, angle_deg=30.0), "speed"),
+    (lambda: drft.simulate(speed=1.0, angle_deg=np.array([30.0, 40.0])), "angle_deg"),
+])
+def test_api_refuses_with_parameter_error(call, name):
+    with pytest.raises(drft.ParameterError) as info:
+        call()
+    assert info.value.name == name
+
+
+def test_api_infinite_bond_means_no_cohesion():
+    assert drft.bond(0.0, 9.81) == math.inf
+    assert drft.traction_from_bond(math.inf, 9.81) == 0.0 == drft.gamma_s_from_bond(np.float64(np.inf), 1.0)
+    assert drft.tensile_strength_fit(0) == 0.0
+
+
+def test_traced_values_ask_for_concrete_numbers():
+    import jax
+    import jax.numpy as jnp
+
+    with pytest.raises(drft.ParameterError, match="cohesion is a traced JAX value.*Coefficients"):
+        jax.jit(lambda c: drft.Medium(cohesion=c).cohesion)(1.0)
+    with pytest.raises(drft.ParameterError, match="gravity is a traced JAX value.*Coefficients"):
+        jax.vmap(lambda g: drft.coefficients(drft.Impactor(), drft.Medium(), g).k_coh)(jnp.array([1.0, 2.0]))
+
+
+def test_empty_frames_are_refused():
+    from analysis.compare import map_agreement
+    from analysis.figures import behaviour_maps, separation_fits
+
+    empty = pd.DataFrame(columns=["g", "gravity", "speed", "froude", "angle_deg", "gamma_s", "outcome"])
+    for call in (lambda: behaviour_maps(empty), lambda: separation_fits(empty),
+                 lambda: map_agreement(empty, empty)):
+        with pytest.raises(drft.ParameterError, match="no rows|empty table"):
+            call()
