@@ -60,6 +60,12 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                                      "and export them to the bundled data folder's maps/.")
     mp.add_argument("--gravity", nargs="+", choices=["earth", "moon", "bennu"], default=None,
                     help="only these gravities (default: each map's own)")
+    mp.add_argument("--paper", action="store_true",
+                    help="the paper's full maps (3 gravities x 4 gamma_s x 13 speeds x 11 angles x 3 locations) "
+                         "instead of the bundled sub-grid")
+    mp.add_argument("--plan", action="store_true",
+                    help="compute nothing: print the impacts, how many are cached, and the predicted core-hours "
+                         "per gravity and gamma_s (cost model fitted to the measured stages)")
     _compute_options(mp, "impacts", "the bundled maps folder")
     c = dsub.add_parser("control", help="the null control of the reference plan (resumable)",
                         description="Compute the null-control stages of the reference plan (the Earth bed mapped "
@@ -189,10 +195,19 @@ def _map(args) -> int:
     import dem_reference as dem
 
     _check_scheduler(args)
-    out, cache = _check_paths(args)
     ref_plan = _plan(args.ranks)
     plans = [dataclasses.replace(p, reference=ref_plan, **({"gravities": tuple(args.gravity)} if args.gravity else {}))
-             for p in dem.MAP_PLANS]
+             for p in (dem.PAPER_MAP_PLANS if args.paper else dem.MAP_PLANS)]
+    if args.plan:
+        table = dem.plan_map(plans, root=args.cache)
+        cost, fraction, n = dem.measured_cost(args.cache)
+        print(f"cost model: {cost:.3g} core-s per grain-step, impacts run {fraction:.2f} of their planned steps "
+              f"({n} measured impacts{'; none measured: the default' if n == 0 else ''})")
+        print(table.to_string(index=False, float_format=lambda v: f"{v:.3g}"))
+        print(f"total: {int(table['impacts'].sum())} impacts, {int(table['cached'].sum())} cached, "
+              f"{table['core_hours'].sum():.3g} core-hours to go (beds not counted)")
+        return 0
+    out, cache = _check_paths(args)
     failures = []
     if not args.export_only:
         with _client(args) as client:

@@ -23,7 +23,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     """Add `map` and `contours` to the `drft` parser."""
     import drft
 
-    from .figures import CONTOUR_ANGLE, CONTOUR_COHESIONS_EARTH, CONTOUR_FROUDE
+    from ._paper import CONTOUR_ANGLE, CONTOUR_COHESIONS_EARTH, CONTOUR_FROUDE
 
     mp = sub.add_parser("map", help="behaviour maps with separation lines",
                         description="Behaviour maps over (Fr, angle), rows gravity, columns cohesion, with the "

@@ -12,13 +12,11 @@ __all__ = ["add_commands", "HANDLERS", "FLAGS"]
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
     """Add `scaling`, `reproduce` and `fit` to the `drft` parser."""
-    import inspect
-
     import drft
 
-    from .scaling import numerical_collapse
+    from ._paper import COLLAPSE_ANGLE, COLLAPSE_COHESION_EARTH, COLLAPSE_FROUDE
 
-    d = {k: p.default for k, p in inspect.signature(numerical_collapse).parameters.items()}
+    d = {"froude": COLLAPSE_FROUDE, "angle_deg": COLLAPSE_ANGLE, "cohesion_earth": COLLAPSE_COHESION_EARTH}
     sc = sub.add_parser("scaling", help="Froude/Bond collapse: symbolic and numerical",
                         description="Symbolic residual of the scaled equations and numerical collapse across gravities.")
     sc.add_argument("--froude", type=float, default=None,

@@ -27,6 +27,7 @@ import drft
 from drft._errors import check_range
 
 from ._io import Column, Schema, read_table, validate_frame
+from ._paper import CONTOUR_ANGLE, CONTOUR_COHESIONS_EARTH, CONTOUR_FROUDE
 from .separation import fit_separation, published_coefficients, published_lines_on_grid, separation_angle
 from .separation import pi5 as pi5_of
 from .tables import SWEEP_SCHEMA, sweep_frame
@@ -57,10 +58,6 @@ OUTCOME_COLOURS = {"full-stop": "black", "roll-out": "red", "ricochet": "white",
 _ORDER = list(OUTCOME_COLOURS)
 _GRAVITY_ORDER = ["earth", "moon", "bennu"]
 
-#: The paper's Figure matlab_implementation: Froude number, angle [deg] and Earth cohesions [Pa].
-CONTOUR_FROUDE: float = 25.7
-CONTOUR_ANGLE: float = 40.0
-CONTOUR_COHESIONS_EARTH: tuple[float, ...] = (0.0, 1000.0)
 #: Units of `contour_trajectories`' table.
 CONTOUR_UNITS = {"froude": "-", "angle_deg": "deg", "cohesion_earth": "Pa", "gravity": "", "t_scaled": "sqrt(a/g)",
                  "x_scaled": "a", "z_scaled": "a", "phi": "rad", "outcome": ""}

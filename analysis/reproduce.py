@@ -210,11 +210,11 @@ def _calibrate(d: pd.DataFrame, traj: pd.DataFrame, log) -> pd.DataFrame:
         fixed = ("k_coh",) if cohesionless else ()
         for name, g, tg in targets:
             log(f"  calibrating Bo {bond:.3g} {name}")
-            f = calibrate([tg], k0, fixed=fixed, max_steps=60, tol=1e-4)
+            f = calibrate([tg], k0, fixed=fixed, max_iterations=60, tol=1e-4)
             rows.append({"bond_dem": bond, "fit": name, **f, **to_si(f["k_alpha"], f["k_lam"], f["k_coh"], g=g)})
         if len(targets) > 1:
             log(f"  calibrating Bo {bond:.3g} jointly")
-            f = calibrate([tg for _, _, tg in targets], k0, fixed=fixed, max_steps=60, tol=1e-4)
+            f = calibrate([tg for _, _, tg in targets], k0, fixed=fixed, max_iterations=60, tol=1e-4)
             rows.append({"bond_dem": bond, "fit": "joint", **f,
                          **to_si(f["k_alpha"], f["k_lam"], f["k_coh"], g=drft.EARTH_GRAVITY)})
     return pd.DataFrame(rows)

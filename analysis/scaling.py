@@ -19,6 +19,8 @@ import sympy as sp
 import drft
 from drft._errors import check_positive, check_range
 
+from ._paper import COLLAPSE_ANGLE, COLLAPSE_COHESION_EARTH, COLLAPSE_FROUDE
+
 __all__ = ["vertical_residuals", "element_residuals", "symbolic_report", "numerical_collapse", "scaling_report"]
 
 
@@ -126,9 +128,9 @@ def _collapse_args(froude, angle_deg, cohesion_earth, gravities) -> tuple[float,
 
 
 def numerical_collapse(
-    froude: float = 8.0,
-    angle_deg: float = 40.0,
-    cohesion_earth: float = 300.0,
+    froude: float = COLLAPSE_FROUDE,
+    angle_deg: float = COLLAPSE_ANGLE,
+    cohesion_earth: float = COLLAPSE_COHESION_EARTH,
     gravities: Sequence[str | float] = ("earth", "moon", "bennu"),
     settings: drft.SolverSettings = drft.SolverSettings(rtol=1e-10, atol=1e-12),
 ) -> dict:

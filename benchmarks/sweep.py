@@ -1,7 +1,9 @@
 """Benchmark: the paper's full DRFT sweep (3 gravities x 4 cohesions x 143 = 1716 impacts).
 
-drft (jit + vmap, chunked by expected duration, each trajectory stopped once its outcome
-is certain) against two baselines a user would write without it, both with
+drft (one jitted call of the refilling batch solver, `drft._solver.make_pool_solver`: 32
+vectorised slots, each taking the next trajectory of the queue as soon as its own ends, so
+no slot waits for a slower companion; two such calls on the two cores; each trajectory
+stopped once its outcome is certain) against two baselines a user would write without it, both with
 `scipy.integrate.solve_ivp` (RK45, the same tolerances, full trajectories, one at a time,
 classified by the same `drft.classify` on dense samples): (1) the tractions in numpy with
 a Python loop over the arc pieces, (2) a careful one, the right-hand side vectorised in
@@ -16,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import platform
 import time
 
@@ -119,7 +122,7 @@ def main() -> None:
     args = p.parse_args()
     cohesions = [drft.tensile_strength_fit(g) for g in drft.PAPER_GAMMA_S]
     settings = drft.SolverSettings()
-    print(f"machine: {platform.processor() or platform.machine()}, {platform.platform()}")
+    print(f"machine: {platform.processor() or platform.machine()}, {platform.platform()}, {os.cpu_count()} cores")
     t0 = time.perf_counter()
     res = drft.sweep(cohesions=cohesions, settings=settings)
     cold = time.perf_counter() - t0

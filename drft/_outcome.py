@@ -199,7 +199,8 @@ def classify_observed(obs, status: str, final, thresholds: OutcomeThresholds = O
 
     obs = np.asarray(obs, dtype=float)
     final = np.asarray(final, dtype=float)
-    if status in ("max_steps", "failed") or not np.all(np.isfinite(final[:6])) or obs[CONTACT] <= 0:
+    if (status in ("max_steps", "failed") or not np.all(np.isfinite(final[:6])) or not obs[CONTACT] > 0
+            or not np.isfinite(obs[DECIDED])):
         return "unresolved"
     decided = DECISIONS[int(obs[DECIDED])]
     if decided is not None:

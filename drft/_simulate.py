@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import concurrent.futures
 import functools
-import os
+import importlib.util
 import math
+import os
+import warnings
 from collections.abc import Callable, Sequence
 
 import equinox as eqx
@@ -39,10 +41,84 @@ MAX_ROWS = 1_000_000
 
 @functools.lru_cache(maxsize=32)
 def solver_for(alpha_model: str | Callable, settings: SolverSettings, dense: bool = False,
-               stop_when_decided: bool = False, samples: bool = True):
-    """The jitted single-trajectory solver (`dense`) or its vmapped batch version (cached)."""
+               stop_when_decided: bool = False, samples: bool = True, rows: bool = False):
+    """The jitted single-trajectory solver (`dense`), its vmapped batch version, or (`rows`)
+    the solver that also evaluates `settings.n_save` rows over the trajectory (cached).
+
+    `rows`: `solve(y0, obs0, k3, thr)` with `k3` the (3,) array (k_alpha, k_lam, k_coh);
+    returns `(t_end, y_end, status, n_steps, obs, ys)`, `ys` the (n_save, 8) states at
+    linspace(0, t_end, n_save). Where `DRFT_EXPORT_CACHE` names a folder (the command line
+    sets it), this solver is serialised there with `jax.export` and later processes load it
+    instead of tracing it again (`_exported`).
+    """
+    if rows:
+        return _rows_solver(alpha_model, settings, stop_when_decided)
     solve = make_solver(alpha_model, settings, dense=dense, stop_when_decided=stop_when_decided, samples=samples)
     return solve if dense else jax.jit(jax.vmap(solve, in_axes=(0, 0, 0, None)))
+
+
+def _rows_solver(alpha_model, settings: SolverSettings, stop_when_decided: bool):
+    solve = make_solver(alpha_model, settings, dense=True, stop_when_decided=stop_when_decided)
+    grid = np.linspace(0.0, 1.0, settings.n_save)
+
+    def rows(y0, obs0, k3, thr):
+        t_end, y_end, status, n, obs, interp = solve(y0, obs0, Coefficients(k3[0], k3[1], k3[2]), thr)
+        ys = jax.vmap(lambda t: interp.evaluate(t)[0])(jnp.asarray(grid) * t_end)
+        return t_end, y_end, status, n, obs, ys
+
+    fn = jax.jit(rows)
+    cache = os.environ.get("DRFT_EXPORT_CACHE")
+    # jax.export serialises with flatbuffers; without it the solver is traced as usual.
+    if cache and isinstance(alpha_model, str) and importlib.util.find_spec("flatbuffers") is not None:
+        try:
+            return _exported(fn, cache, ("rows", alpha_model, repr(settings), bool(stop_when_decided)))
+        except Exception as exc:  # noqa: BLE001 - any failure only costs the tracing time
+            warnings.warn(f"drft: the solver could not be cached ({type(exc).__name__}: {exc}); tracing it",
+                          RuntimeWarning, stacklevel=3)
+    return fn
+
+
+#: Source files that define the traced solver: a change in any invalidates exported solvers.
+_SOLVER_SOURCES = ("_solver.py", "_observe.py", "_alpha.py", "_model.py", "_simulate.py")
+
+
+def _exported(fn, folder: str, what: tuple):
+    """`fn` (single-trajectory shapes) through a `jax.export` file in `folder`, keyed by
+    `what`, the drft sources, the jax/diffrax/equinox versions and the error-check mode.
+
+    The exported module holds no host callbacks (`EQX_ON_ERROR=nan` turns equinox's runtime
+    checks into NaN results, which `simulate` reports as status `failed`); a module with
+    callbacks cannot be exported and raises here (the caller falls back to tracing).
+    """
+    import hashlib
+
+    import diffrax
+
+    here = os.path.dirname(__file__)
+    h = hashlib.sha256(repr((what, jax.__version__, diffrax.__version__, eqx.__version__,
+                             os.environ.get("EQX_ON_ERROR"), jax.config.jax_enable_x64)).encode())
+    for name in _SOLVER_SOURCES:
+        with open(os.path.join(here, name), "rb") as f:
+            h.update(f.read())
+    path = os.path.join(folder, f"drft-{what[0]}-{h.hexdigest()[:32]}.jaxexport")
+    if os.path.exists(path):
+        with open(path, "rb") as f:
+            exp = jax.export.deserialize(bytearray(f.read()))
+    else:
+        specs = (jax.ShapeDtypeStruct((8,), jnp.float64), jax.ShapeDtypeStruct((N_OBS,), jnp.float64),
+                 jax.ShapeDtypeStruct((3,), jnp.float64), jax.ShapeDtypeStruct((4,), jnp.float64))
+        exp = jax.export.export(fn)(*specs)
+        data = exp.serialize()
+        os.makedirs(folder, exist_ok=True)
+        tmp = f"{path}.tmp-{os.getpid()}"
+        try:
+            with open(tmp, "wb") as f:
+                f.write(data)
+            os.replace(tmp, path)  # whole or nothing: concurrent processes write the same bytes
+        finally:
+            if os.path.exists(tmp):
+                os.remove(tmp)
+    return jax.jit(exp.call)
 
 
 class Trajectory(eqx.Module):
@@ -174,15 +250,26 @@ def simulate(
         dt = check_positive("dt", dt, "s")
     y0 = initial_state(impactor, g, speed, angle_deg, start=start, drop_height=drop_height)
     k = coefficients(impactor, medium, g)
-    solve = solver_for(medium.alpha_model, settings, True, bool(stop_when_decided))
-    t_end, y_end, status, n, obs, interp = solve(jnp.asarray(y0), jnp.asarray(initial_observations(y0)), k,
-                                                 jnp.asarray(thresholds.as_array()))
+    o0, thr = jnp.asarray(initial_observations(y0)), jnp.asarray(thresholds.as_array())
     a = impactor.radius
     tu = math.sqrt(a / g)
-    stat = STATUS[int(status)]
+    if dt is None:  # rows evaluated inside the solve (one compiled function, cacheable)
+        solve = solver_for(medium.alpha_model, settings, True, bool(stop_when_decided), rows=True)
+        k3 = jnp.asarray(np.array([float(k.k_alpha), float(k.k_lam), float(k.k_coh)]))
+        t_end, y_end, status, n, obs, ys = solve(jnp.asarray(y0), o0, k3, thr)
+        ts = _sample_times(float(t_end), settings.n_save, None)
+        ys = np.array(ys)
+    else:
+        solve = solver_for(medium.alpha_model, settings, True, bool(stop_when_decided))
+        t_end, y_end, status, n, obs, interp = solve(jnp.asarray(y0), o0, k, thr)
+        ts = _sample_times(float(t_end), settings.n_save, dt / tu)
+        ys = evaluate_dense(interp, ts)
     y_end = np.asarray(y_end)
-    ts = _sample_times(float(t_end), settings.n_save, None if dt is None else dt / tu)
-    ys = evaluate_dense(interp, ts)
+    stat = STATUS[int(status)]
+    # A non-finite number anywhere in the solution (equinox's runtime checks, where they are
+    # turned into NaN by EQX_ON_ERROR=nan, say so that way) fails the trajectory: no outcome.
+    if stat != "failed" and not (np.isfinite(float(t_end)) and np.all(np.isfinite(ys)) and np.all(np.isfinite(y_end))):
+        stat = STATUS[5]
     ys[-1] = y_end
     ys[0] = y0
     t, state, work, wetted = _to_si(ts, ys, a, g)
@@ -245,7 +332,10 @@ def simulate_batch(
         stop_when_decided: stop each trajectory once its outcome is certain.
         samples: save the samples of linspace(0, t_max, n_save); False: only the initial
             and terminal states (`ts`, `ys` of width 2), which is faster.
-        chunk: trajectories per vmapped call.
+        chunk: trajectories per vmapped call; without samples, the slots of the refilling
+            solver (`drft._solver.make_pool_solver`: a slot whose trajectory ends takes the
+            next one of `order`, so put long ones first; the batch runs as up to
+            `DRFT_THREADS` (default 2) concurrent calls).
         progress: called with (done, total) after each chunk.
     """
     y0 = np.asarray(y0, dtype=float)

@@ -99,9 +99,11 @@ def initial_state(
             (lowest point on the surface, with the velocity after that free fall).
         drop_height: release height of the lowest point [m].
     """
-    check_positive("speed", speed, "m/s")
-    check_range("angle_deg", angle_deg, 0.0, 90.0, lo_open=True, unit="deg")
-    check_range("drop_height", drop_height, 0.0, math.inf, hi_open=True, unit="m")
+    # Compute with the checked values: the checks refuse bools and strings and return floats.
+    speed = check_positive("speed", speed, "m/s")
+    angle_deg = check_range("angle_deg", angle_deg, 0.0, 90.0, lo_open=True, unit="deg")
+    drop_height = check_range("drop_height", drop_height, 0.0, math.inf, hi_open=True, unit="m")
+    g = check_positive("gravity", g, "m/s^2")
     a = impactor.radius
     v_unit = math.sqrt(g * a)
     th = math.radians(angle_deg)
@@ -406,11 +408,11 @@ def make_pool_solver(alpha_model: str | Callable, settings: SolverSettings, *, s
         fsal1 = jax.tree_util.tree_map(lambda a, b: jnp.where(keep, a, b), fsal1, fsal)
         steps = steps + 1
         mask = [c(tp, y1, args) for c in conds]
-        had = False
+        had = jnp.zeros((), bool)
         for i, m in enumerate(mask):  # the first condition that holds names the event
             mask[i] = m & ~had
             had = had | m
-        broken = ~jnp.all(jnp.isfinite(y1[0]))
+        broken = ~(jnp.all(jnp.isfinite(y1[0])) & jnp.isfinite(tp) & jnp.isfinite(y1[1][DECIDED]))
         out_of_steps = steps >= settings.max_steps
         done = had | broken | (tp >= t1) | out_of_steps
         status = _status(broken, out_of_steps & ~had & (tp < t1), mask, stop_when_decided)
@@ -428,7 +430,7 @@ def make_pool_solver(alpha_model: str | Callable, settings: SolverSettings, *, s
     def _solve(y0, obs0, k, thr, n):
         b = y0.shape[0]
         w = min(width, b)
-        first = jnp.arange(w)
+        first = jnp.arange(w, dtype=jnp.int32)
         slots, idx = fresh(first, y0, obs0, first < n)
         out = (jnp.full(b, jnp.nan), jnp.full((b, 8), jnp.nan), jnp.full(b, 5, jnp.int32), jnp.zeros(b, jnp.int32),
                jnp.full(obs0.shape, jnp.nan))

@@ -235,3 +235,13 @@ def test_contours_of_own_cases_and_csv(tmp_path, capsys):
     assert table["label"].nunique() == 3 and "a.csv" in set(table["label"])
     assert main(["contours", "--out", str(tmp_path / "d"), "--csv", str(tmp_path / "nope.csv")]) == 2
     assert "nope.csv" in capsys.readouterr().err
+
+
+def test_dem_map_plan_prints_the_cost_and_computes_nothing(tmp_path, capsys):
+    from analysis.cli import main
+
+    cache = tmp_path / "cache"
+    assert main(["dem", "map", "--plan", "--cache", str(cache)]) == 0
+    out = capsys.readouterr().out
+    assert "total: 72 impacts, 0 cached" in out and "core-hours" in out
+    assert not cache.exists() or not any(cache.iterdir())
