@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-__all__ = ["ParameterError", "ConcreteValueRequired", "check_finite", "check_positive", "check_range"]
+__all__ = ["ParameterError", "ConcreteValueRequired", "check_positive", "check_range"]
 
 
 class ParameterError(ValueError):
@@ -69,11 +69,6 @@ def _as_float(name: str, value: Any, accepted: str) -> float:
     if not math.isfinite(x):
         raise ParameterError(name, value, accepted + " (finite)")
     return x
-
-
-def check_finite(name: str, value: Any) -> float:
-    """Return `value` as a float, or raise if it is not a finite real number (bools and strings refused)."""
-    return _as_float(name, value, "a finite real number")
 
 
 def check_positive(name: str, value: Any, unit: str = "") -> float:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Sequence
 
@@ -132,7 +133,7 @@ def sweep(
     groups = {}
     for g, _, _, c in rows:
         if (g, c) not in groups:
-            q = coefficients(impactor, eqx.tree_at(lambda m: m.cohesion, medium, c), g)
+            q = coefficients(impactor, dataclasses.replace(medium, cohesion=c), g)
             groups[g, c] = (float(q.k_alpha), float(q.k_lam), float(q.k_coh))
     kq = np.array([groups[g, c] for g, _, _, c in rows])
     k = Coefficients(kq[:, 0], kq[:, 1], kq[:, 2])
@@ -174,7 +175,7 @@ def sweep_convergence(*args, factor: float = 10.0, settings: SolverSettings = So
     """
     check_range("factor", factor, 1.0, math.inf, hi_open=True)
     fast = sweep(*args, settings=settings, **kwargs)
-    tight = eqx.tree_at(lambda s: (s.rtol, s.atol), settings, (settings.rtol / factor, settings.atol / factor))
+    tight = dataclasses.replace(settings, rtol=settings.rtol / factor, atol=settings.atol / factor)
     ref = sweep(*args, settings=tight, **{**kwargs, "stop_when_decided": False})
     diff = np.nonzero(fast.outcome != ref.outcome)[0]
     rows = [{"g": float(ref.g[i]), "froude": float(ref.froude[i]), "angle_deg": float(ref.angle_deg[i]),

@@ -39,7 +39,7 @@ def test_gradient_matches_finite_differences(target):
 def test_recovers_known_coefficients(target):
     tg, k = target
     k0 = drft.Coefficients(k.k_alpha * 1.5, k.k_lam * 0.6, k.k_coh * 2)
-    fit = calibrate([tg], k0, max_iterations=40)
+    fit = calibrate([tg], k0, max_iterations=80)  # converges in 48 (rms 3e-7 a)
     assert fit["converged"]
     assert fit["k_alpha"] == pytest.approx(float(k.k_alpha), rel=1e-3)
     assert fit["k_lam"] == pytest.approx(float(k.k_lam), rel=1e-3)

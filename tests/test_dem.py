@@ -363,7 +363,7 @@ def test_export_records_groups_rest_arms_and_control_divergence(tiny, tmp_path):
     # The control keeps every group: Pi_E and Pi_eta equal at Earth and Bennu, L = 1 m.
     assert control.loc["bennu", "pi_e"] == pytest.approx(control.loc["earth", "pi_e"], rel=1e-12)
     assert control.loc["bennu", "pi_eta"] == pytest.approx(control.loc["earth", "pi_eta"], rel=1e-12)
-    assert (runs["length"] == 1.0).all() and runs["bond_dem"].isna().all()
+    assert (runs["length"] == 1.0).all() and np.isinf(runs["bond_dem"]).all()  # cohesionless: Bo = inf
     beds = ref["beds"]
     assert beds["at_rest"].all() and (beds["rest_rms_max"] <= beds["rest_limit"]).all()
     div = pd.read_csv(tmp_path / "data" / "control_divergence.csv")
