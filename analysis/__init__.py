@@ -14,8 +14,10 @@ from __future__ import annotations
 import importlib
 
 #: Public name -> submodule that defines it.
-_LAZY = {name: "tables" for name in
-         ("SWEEP_UNITS", "TRAJECTORY_UNITS", "run_sweep", "summary", "sweep_frame", "trajectory_frame")}
+_LAZY = {
+    name: "tables"
+    for name in ("SWEEP_UNITS", "TRAJECTORY_UNITS", "run_sweep", "summary", "sweep_frame", "trajectory_frame")
+}
 
 __all__ = sorted(_LAZY)
 

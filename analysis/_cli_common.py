@@ -14,15 +14,35 @@ from pathlib import Path
 import drft
 from drft import ParameterError
 
-__all__ = ["FailedComputation", "as_flag", "medium_args", "impactor_from", "medium_from", "out_file", "out_folder",
-           "count", "figure_suffix", "headless", "progress_bar", "MEDIUM_FLAGS", "FIGURE_FORMATS"]
+__all__ = [
+    "FailedComputation",
+    "as_flag",
+    "medium_args",
+    "impactor_from",
+    "medium_from",
+    "out_file",
+    "out_folder",
+    "count",
+    "figure_suffix",
+    "headless",
+    "progress_bar",
+    "MEDIUM_FLAGS",
+    "FIGURE_FORMATS",
+]
 
 #: Figure formats the command line writes.
 FIGURE_FORMATS = ("png", "pdf", "svg")
 
 #: Library parameter names of the medium and impactor options, and their flags.
-MEDIUM_FLAGS = {"alpha_model": "--alpha-model", "zeta": "--zeta", "lam": "--lam", "packing": "--packing",
-                "radius": "--radius", "density": "--density", "grain_density": "--density"}
+MEDIUM_FLAGS = {
+    "alpha_model": "--alpha-model",
+    "zeta": "--zeta",
+    "lam": "--lam",
+    "packing": "--packing",
+    "radius": "--radius",
+    "density": "--density",
+    "grain_density": "--density",
+}
 
 
 class FailedComputation(RuntimeError):
@@ -61,7 +81,9 @@ def out_folder(path: Path | None, flag: str) -> Path | None:
 def figure_suffix(path: Path, flag: str) -> Path:
     """A figure file whose suffix names a format the command line writes."""
     if path.suffix.lstrip(".").lower() not in FIGURE_FORMATS:
-        raise ParameterError(flag, str(path), "a figure file ending in " + ", ".join(f".{f}" for f in FIGURE_FORMATS))
+        raise ParameterError(
+            flag, str(path), "a figure file ending in " + ", ".join(f".{f}" for f in FIGURE_FORMATS)
+        )
     return path
 
 
@@ -75,16 +97,32 @@ def headless() -> None:
 def medium_args(p: argparse.ArgumentParser) -> None:
     """The impactor and medium options (defaults: the library's)."""
     m, imp = drft.Medium(), drft.Impactor()
-    p.add_argument("--alpha-model", default=m.alpha_model, choices=list(drft.ALPHA_MODELS),
-                   help=f"quasi-static resistive model (default {m.alpha_model})")
-    p.add_argument("--zeta", type=float, default=None,
-                   help=f"alpha scale at Earth gravity [N/m^3] (default: vertical plate alpha_x = "
-                        f"{drft.PAPER_ALPHA_X / 1e6:g} N/cm^3)")
-    p.add_argument("--lam", type=float, default=None, help=f"inertial shape factor lambda [-] (default {m.lam:g})")
-    p.add_argument("--packing", type=float, default=None, help=f"packing fraction in (0, 1) (default {m.packing:g})")
+    p.add_argument(
+        "--alpha-model",
+        default=m.alpha_model,
+        choices=list(drft.ALPHA_MODELS),
+        help=f"quasi-static resistive model (default {m.alpha_model})",
+    )
+    p.add_argument(
+        "--zeta",
+        type=float,
+        default=None,
+        help=f"alpha scale at Earth gravity [N/m^3] (default: vertical plate alpha_x = "
+        f"{drft.PAPER_ALPHA_X / 1e6:g} N/cm^3)",
+    )
+    p.add_argument(
+        "--lam", type=float, default=None, help=f"inertial shape factor lambda [-] (default {m.lam:g})"
+    )
+    p.add_argument(
+        "--packing", type=float, default=None, help=f"packing fraction in (0, 1) (default {m.packing:g})"
+    )
     p.add_argument("--radius", type=float, default=None, help=f"impactor radius [m] (default {imp.radius:g})")
-    p.add_argument("--density", type=float, default=None,
-                   help=f"impactor and grain density [kg/m^3] (default {imp.density:g})")
+    p.add_argument(
+        "--density",
+        type=float,
+        default=None,
+        help=f"impactor and grain density [kg/m^3] (default {imp.density:g})",
+    )
 
 
 def _given(args, names) -> dict:

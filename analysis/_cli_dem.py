@@ -27,23 +27,42 @@ def _compute_options(p: argparse.ArgumentParser, what: str, default_out: str) ->
     import dem_reference as dem
     from dem_reference._graph import SCHEDULERS
 
-    p.add_argument("--ranks", type=int, default=dem.REFERENCE_PLAN.numerics.ranks,
-                   help=f"MPI ranks of each LAMMPS run (default {dem.REFERENCE_PLAN.numerics.ranks})")
-    p.add_argument("--cache", type=Path, default=None, help="stage cache folder (default $DRFT_DEM_CACHE or "
-                                                            "~/.cache/drft/dem)")
+    p.add_argument(
+        "--ranks",
+        type=int,
+        default=dem.REFERENCE_PLAN.numerics.ranks,
+        help=f"MPI ranks of each LAMMPS run (default {dem.REFERENCE_PLAN.numerics.ranks})",
+    )
+    p.add_argument(
+        "--cache",
+        type=Path,
+        default=None,
+        help="stage cache folder (default $DRFT_DEM_CACHE or ~/.cache/drft/dem)",
+    )
     p.add_argument("--out", type=Path, default=None, help=f"output folder (default: {default_out})")
     p.add_argument("--export-only", action="store_true", help=f"compute nothing; export the cached {what}")
-    p.add_argument("--replace", action="store_true",
-                   help="export even if that drops bundled runs the cache does not hold")
+    p.add_argument(
+        "--replace",
+        action="store_true",
+        help="export even if that drops bundled runs the cache does not hold",
+    )
     g = p.add_argument_group("where the stages run")
-    g.add_argument("--scheduler", default=SCHEDULERS[0], metavar="{" + ",".join(SCHEDULERS) + ",tcp://HOST:PORT}",
-                   help="serial: one stage at a time in this process (default); local: a Dask cluster on this "
-                        "machine; slurm, pbs: Dask on batch jobs; tcp://HOST:PORT: a running Dask scheduler")
+    g.add_argument(
+        "--scheduler",
+        default=SCHEDULERS[0],
+        metavar="{" + ",".join(SCHEDULERS) + ",tcp://HOST:PORT}",
+        help="serial: one stage at a time in this process (default); local: a Dask cluster on this "
+        "machine; slurm, pbs: Dask on batch jobs; tcp://HOST:PORT: a running Dask scheduler",
+    )
     g.add_argument("--workers", type=int, default=None, help="local Dask workers (default cores // ranks)")
     g.add_argument("--queue", default=None, help="batch queue or partition (slurm, pbs)")
     g.add_argument("--cores", type=int, default=None, help="cores per batch job (slurm, pbs; required there)")
-    g.add_argument("--memory", default=None, help="memory per batch job, e.g. 16GB (slurm, pbs; required there)")
-    g.add_argument("--walltime", default=None, help="walltime per batch job, e.g. 02:00:00 (slurm, pbs; required)")
+    g.add_argument(
+        "--memory", default=None, help="memory per batch job, e.g. 16GB (slurm, pbs; required there)"
+    )
+    g.add_argument(
+        "--walltime", default=None, help="walltime per batch job, e.g. 02:00:00 (slurm, pbs; required)"
+    )
     g.add_argument("--jobs", type=int, default=None, help="batch jobs to start (slurm, pbs; default 1)")
 
 
@@ -51,31 +70,54 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     """Add `dem` and its subcommands to the `drft` parser."""
     d = sub.add_parser("dem", help="the LAMMPS DEM reference", description="The bundled DEM reference.")
     dsub = d.add_subparsers(dest="dem_command", required=True, parser_class=type(d))
-    r = dsub.add_parser("reference", help="regenerate the bundled reference (resumable; hours)",
-                        description="Compute every missing stage of the reference plan (cached in "
-                                    "$DRFT_DEM_CACHE or ~/.cache/drft/dem) and export the tables.")
+    r = dsub.add_parser(
+        "reference",
+        help="regenerate the bundled reference (resumable; hours)",
+        description="Compute every missing stage of the reference plan (cached in "
+        "$DRFT_DEM_CACHE or ~/.cache/drft/dem) and export the tables.",
+    )
     _compute_options(r, "stages", "the bundled data folder")
-    mp = dsub.add_parser("map", help="the DEM behaviour maps (speed x angle; resumable; hours)",
-                         description="Compute the DEM behaviour map's missing impacts (cached like the reference) "
-                                     "and export them to the bundled data folder's maps/.")
-    mp.add_argument("--gravity", nargs="+", choices=["earth", "moon", "bennu"], default=None,
-                    help="only these gravities (default: each map's own)")
-    mp.add_argument("--paper", action="store_true",
-                    help="the paper's full maps (3 gravities x 4 gamma_s x 13 speeds x 11 angles x 3 locations) "
-                         "instead of the bundled sub-grid")
-    mp.add_argument("--plan", action="store_true",
-                    help="compute nothing: print the impacts, how many are cached, and the predicted core-hours "
-                         "per gravity and gamma_s (cost model fitted to the measured stages)")
+    mp = dsub.add_parser(
+        "map",
+        help="the DEM behaviour maps (speed x angle; resumable; hours)",
+        description="Compute the DEM behaviour map's missing impacts (cached like the reference) "
+        "and export them to the bundled data folder's maps/.",
+    )
+    mp.add_argument(
+        "--gravity",
+        nargs="+",
+        choices=["earth", "moon", "bennu"],
+        default=None,
+        help="only these gravities (default: each map's own)",
+    )
+    mp.add_argument(
+        "--paper",
+        action="store_true",
+        help="the paper's full maps (3 gravities x 4 gamma_s x 13 speeds x 11 angles x 3 locations) "
+        "instead of the bundled sub-grid",
+    )
+    mp.add_argument(
+        "--plan",
+        action="store_true",
+        help="compute nothing: print the impacts, how many are cached, and the predicted core-hours "
+        "per gravity and gamma_s (cost model fitted to the measured stages)",
+    )
     _compute_options(mp, "impacts", "the bundled maps folder")
-    c = dsub.add_parser("control", help="the null control of the reference plan (resumable)",
-                        description="Compute the null-control stages of the reference plan (the Earth bed mapped "
-                                    "by exact similarity to each gravity; tasks labelled 'control ...') and export "
-                                    "the reference tables, control_divergence.csv included.")
+    c = dsub.add_parser(
+        "control",
+        help="the null control of the reference plan (resumable)",
+        description="Compute the null-control stages of the reference plan (the Earth bed mapped "
+        "by exact similarity to each gravity; tasks labelled 'control ...') and export "
+        "the reference tables, control_divergence.csv included.",
+    )
     _compute_options(c, "stages", "the bundled data folder")
     s = dsub.add_parser("summary", help="list the bundled runs", description="List the bundled DEM runs.")
     s.add_argument("--data", type=Path, default=None, help="reference folder (default: the bundled one)")
-    s.add_argument("--json", action="store_true",
-                   help="print one JSON object (non-finite values, such as an infinite Bond number: null)")
+    s.add_argument(
+        "--json",
+        action="store_true",
+        help="print one JSON object (non-finite values, such as an infinite Bond number: null)",
+    )
 
 
 def _progress_printer():
@@ -102,21 +144,37 @@ def _check_scheduler(args) -> None:
     sched = args.scheduler
     if sched not in SCHEDULERS and not _TCP.match(sched):
         raise ParameterError("--scheduler", sched, f"one of {', '.join(SCHEDULERS)} or tcp://HOST:PORT")
-    for flag, value in (("--ranks", args.ranks), ("--workers", args.workers), ("--cores", args.cores),
-                        ("--jobs", args.jobs)):
+    for flag, value in (
+        ("--ranks", args.ranks),
+        ("--workers", args.workers),
+        ("--cores", args.cores),
+        ("--jobs", args.jobs),
+    ):
         count(flag, value)
     batch = sched in ("slurm", "pbs")
     if args.workers is not None and sched != "local":
         raise ParameterError("--workers", args.workers, "only with --scheduler local")
-    for flag, value in (("--queue", args.queue), ("--cores", args.cores), ("--memory", args.memory),
-                        ("--walltime", args.walltime), ("--jobs", args.jobs)):
+    for flag, value in (
+        ("--queue", args.queue),
+        ("--cores", args.cores),
+        ("--memory", args.memory),
+        ("--walltime", args.walltime),
+        ("--jobs", args.jobs),
+    ):
         if value is not None and not batch:
             raise ParameterError(flag, value, "only with --scheduler slurm or pbs")
     if batch:
-        for flag, value in (("--cores", args.cores), ("--memory", args.memory), ("--walltime", args.walltime)):
+        for flag, value in (
+            ("--cores", args.cores),
+            ("--memory", args.memory),
+            ("--walltime", args.walltime),
+        ):
             if value is None:
-                raise ParameterError(flag, None, f"a value: --cores, --memory and --walltime are required with "
-                                                 f"--scheduler {sched}")
+                raise ParameterError(
+                    flag,
+                    None,
+                    f"a value: --cores, --memory and --walltime are required with --scheduler {sched}",
+                )
 
 
 @contextlib.contextmanager
@@ -127,9 +185,17 @@ def _client(args):
         return
     from dem_reference import _graph
 
-    client = _graph.make_client(args.scheduler, ranks=args.ranks, workers=args.workers, queue=args.queue,
-                                cores=args.cores, memory=args.memory, walltime=args.walltime, jobs=args.jobs or 1,
-                                log=_log)
+    client = _graph.make_client(
+        args.scheduler,
+        ranks=args.ranks,
+        workers=args.workers,
+        queue=args.queue,
+        cores=args.cores,
+        memory=args.memory,
+        walltime=args.walltime,
+        jobs=args.jobs or 1,
+        log=_log,
+    )
     try:
         yield client
     finally:
@@ -157,8 +223,9 @@ def _check_paths(args):
 def _plan(ranks: int):
     import dem_reference as dem
 
-    return dataclasses.replace(dem.REFERENCE_PLAN, numerics=dataclasses.replace(dem.REFERENCE_PLAN.numerics,
-                                                                                 ranks=ranks))
+    return dataclasses.replace(
+        dem.REFERENCE_PLAN, numerics=dataclasses.replace(dem.REFERENCE_PLAN.numerics, ranks=ranks)
+    )
 
 
 def _command(args) -> str:
@@ -174,18 +241,25 @@ def _reference(args, only: tuple[str, ...] | None = None) -> int:
     kw = {}
     if only is not None:
         if "only" not in inspect.signature(dem.run_reference).parameters:
-            raise FailedComputation("this dem_reference has no run_reference(plan, only=...) filter yet, which "
-                                    "`drft dem control` needs; `drft dem reference` runs the control with the rest")
+            raise FailedComputation(
+                "this dem_reference has no run_reference(plan, only=...) filter yet, which "
+                "`drft dem control` needs; `drft dem reference` runs the control with the rest"
+            )
         kw["only"] = only
     failures = []
     if not args.export_only:
         with _client(args) as client:
-            failures = dem.run_reference(plan, root=cache, progress=_progress_printer(), log=_log, client=client, **kw)
-    prov = dem.export_reference(plan, root=cache, out=out or dem.DATA_DIR, replace=args.replace,
-                                command=_command(args))
+            failures = dem.run_reference(
+                plan, root=cache, progress=_progress_printer(), log=_log, client=client, **kw
+            )
+    prov = dem.export_reference(
+        plan, root=cache, out=out or dem.DATA_DIR, replace=args.replace, command=_command(args)
+    )
     missing = prov["missing"]
     controls = [m for m in missing if m.startswith("control")]
-    print(f"exported to {out or dem.DATA_DIR}; {len(missing)} stages missing ({len(controls)} of the null control)")
+    print(
+        f"exported to {out or dem.DATA_DIR}; {len(missing)} stages missing ({len(controls)} of the null control)"
+    )
     if failures:
         raise FailedComputation(f"{len(failures)} stages failed: " + "; ".join(failures))
     return 0
@@ -196,23 +270,33 @@ def _map(args) -> int:
 
     _check_scheduler(args)
     ref_plan = _plan(args.ranks)
-    plans = [dataclasses.replace(p, reference=ref_plan, **({"gravities": tuple(args.gravity)} if args.gravity else {}))
-             for p in (dem.PAPER_MAP_PLANS if args.paper else dem.MAP_PLANS)]
+    plans = [
+        dataclasses.replace(
+            p, reference=ref_plan, **({"gravities": tuple(args.gravity)} if args.gravity else {})
+        )
+        for p in (dem.PAPER_MAP_PLANS if args.paper else dem.MAP_PLANS)
+    ]
     if args.plan:
         table = dem.plan_map(plans, root=args.cache)
         cost, fraction, n = dem.measured_cost(args.cache)
-        print(f"cost model: {cost:.3g} core-s per grain-step, impacts run {fraction:.2f} of their planned steps "
-              f"({n} measured impacts{'; none measured: the default' if n == 0 else ''})")
+        print(
+            f"cost model: {cost:.3g} core-s per grain-step, impacts run {fraction:.2f} of their planned steps "
+            f"({n} measured impacts{'; none measured: the default' if n == 0 else ''})"
+        )
         print(table.to_string(index=False, float_format=lambda v: f"{v:.3g}"))
-        print(f"total: {int(table['impacts'].sum())} impacts, {int(table['cached'].sum())} cached, "
-              f"{table['core_hours'].sum():.3g} core-hours to go (beds not counted)")
+        print(
+            f"total: {int(table['impacts'].sum())} impacts, {int(table['cached'].sum())} cached, "
+            f"{table['core_hours'].sum():.3g} core-hours to go (beds not counted)"
+        )
         return 0
     out, cache = _check_paths(args)
     failures = []
     if not args.export_only:
         with _client(args) as client:
             failures = dem.run_map(plans, root=cache, progress=_progress_printer(), log=_log, client=client)
-    prov = dem.export_map(plans, root=cache, out=out or dem.MAP_DIR, command=_command(args), replace=args.replace)
+    prov = dem.export_map(
+        plans, root=cache, out=out or dem.MAP_DIR, command=_command(args), replace=args.replace
+    )
     print(f"exported to {out or dem.MAP_DIR}; {len(prov['missing'])} impacts missing")
     if failures:
         raise FailedComputation(f"{len(failures)} map impacts failed: " + "; ".join(failures))
@@ -232,30 +316,54 @@ def _summary(args) -> int:
     if args.json:
         print(json_text(summary))
         return 0
-    print(f"LAMMPS {summary['lammps_version']}, exported {summary['date']}, total wall {summary['wall_s_total']}")
+    print(
+        f"LAMMPS {summary['lammps_version']}, exported {summary['date']}, total wall {summary['wall_s_total']}"
+    )
     print(f"outcomes by drft's classifier {summary['classifier']} (re-classified now from the trajectories)")
     print("impacts:")
     for i in summary["impacts"]:
-        groups = "".join(f" {k} {_fmt(i[k], '.3g')}" for k in ("pi_e", "pi_eta", "adhesion_elastic", "length")
-                         if i.get(k) is not None)
-        arm = f" [{i['arm']}{'' if i.get('impactor_cohesion') in (None, True) else ', impactor cohesionless'}]" \
-            if i.get("arm") else ""
-        print(f"  {i['gravity']:>6} Bo {i['bond_dem']:<9.3g} gamma_s {i['gamma_s']:<9.4g} J/m^2  loc "
-              f"{i['location']:.2f}  Fr {i['froude']:.2f} {i['angle_deg']:.0f} deg  -> {i['outcome'] or '-':<10} "
-              f"({i['rows']} rows, max depth {i['max_depth'] * 1e3:.2f} mm){groups}{arm}")
+        groups = "".join(
+            f" {k} {_fmt(i[k], '.3g')}"
+            for k in ("pi_e", "pi_eta", "adhesion_elastic", "length")
+            if i.get(k) is not None
+        )
+        arm = (
+            f" [{i['arm']}{'' if i.get('impactor_cohesion') in (None, True) else ', impactor cohesionless'}]"
+            if i.get("arm")
+            else ""
+        )
+        print(
+            f"  {i['gravity']:>6} Bo {i['bond_dem']:<9.3g} gamma_s {i['gamma_s']:<9.4g} J/m^2  loc "
+            f"{i['location']:.2f}  Fr {i['froude']:.2f} {i['angle_deg']:.0f} deg  -> {i['outcome'] or '-':<10} "
+            f"({i['rows']} rows, max depth {i['max_depth'] * 1e3:.2f} mm){groups}{arm}"
+        )
     print("beds:")
     for b in summary["beds"]:
-        rest = "" if b.get("at_rest") is None else (
-            f"  {'at rest' if b['at_rest'] else 'NOT at rest'} (rms {_fmt(b['rest_rms_max'], '.3g')} <= "
-            f"{_fmt(b['rest_limit'], '.3g')} sqrt(g r_mean))")
-        print(f"  {b['gravity']:>6} gamma_s {b['gamma_s']:<9.4g} packing {b['packing_fraction']:.3f}"
-              f" ({int(b['n_grains'])} grains){rest}")
-    print(f"plates: {summary['plates']} runs; tensile tests: {summary['tensile_tests']}; "
-          f"DEM map impacts: {summary['map_impacts']} ({len(summary['map_missing'])} more in the map plans)")
+        rest = (
+            ""
+            if b.get("at_rest") is None
+            else (
+                f"  {'at rest' if b['at_rest'] else 'NOT at rest'} (rms {_fmt(b['rest_rms_max'], '.3g')} <= "
+                f"{_fmt(b['rest_limit'], '.3g')} sqrt(g r_mean))"
+            )
+        )
+        print(
+            f"  {b['gravity']:>6} gamma_s {b['gamma_s']:<9.4g} packing {b['packing_fraction']:.3f}"
+            f" ({int(b['n_grains'])} grains){rest}"
+        )
+    print(
+        f"plates: {summary['plates']} runs; tensile tests: {summary['tensile_tests']}; "
+        f"DEM map impacts: {summary['map_impacts']} ({len(summary['map_missing'])} more in the map plans)"
+    )
     rest = ", ".join(f"{e:.3f} at {v} m/s" for v, e in summary["restitution"].items())
-    print(f"grain-grain restitution (measured): {rest}; the paper's table says {summary['restitution_paper']}")
+    print(
+        f"grain-grain restitution (measured): {rest}; the paper's table says {summary['restitution_paper']}"
+    )
     if summary["missing"]:
-        print(f"missing from the plan ({len(summary['missing'])}): " + "; ".join(summary["missing"]), file=sys.stdout)
+        print(
+            f"missing from the plan ({len(summary['missing'])}): " + "; ".join(summary["missing"]),
+            file=sys.stdout,
+        )
     return 0
 
 
@@ -271,5 +379,11 @@ def _dem(args) -> int:
 
 HANDLERS: dict = {"dem": _dem}
 #: Library parameter names and the flags that set them, per subcommand.
-FLAGS = {"dem": {"scheduler": "--scheduler", "cores/memory/walltime": "--cores/--memory/--walltime",
-                 "data_dir": "--data", "ranks": "--ranks"}}
+FLAGS = {
+    "dem": {
+        "scheduler": "--scheduler",
+        "cores/memory/walltime": "--cores/--memory/--walltime",
+        "data_dir": "--data",
+        "ranks": "--ranks",
+    }
+}

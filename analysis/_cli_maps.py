@@ -25,43 +25,90 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 
     from ._paper import CONTOUR_ANGLE, CONTOUR_COHESIONS_EARTH, CONTOUR_FROUDE
 
-    mp = sub.add_parser("map", help="behaviour maps with separation lines",
-                        description="Behaviour maps over (Fr, angle), rows gravity, columns cohesion, with the "
-                                    "paper's and fitted separation lines; writes the figure and its tables.")
+    mp = sub.add_parser(
+        "map",
+        help="behaviour maps with separation lines",
+        description="Behaviour maps over (Fr, angle), rows gravity, columns cohesion, with the "
+        "paper's and fitted separation lines; writes the figure and its tables.",
+    )
     mp.add_argument("--gravity", nargs="+", default=["earth", "moon", "bennu"], help="gravities")
-    mp.add_argument("--gamma-s", nargs="+", type=float, default=list(drft.PAPER_GAMMA_S),
-                    help="gamma_s [J/m^2], >= 0; DRFT uses the paper's tensile fit c = sigma(gamma_s) (default "
-                         + " ".join(f"{g:g}" for g in drft.PAPER_GAMMA_S) + ")")
+    mp.add_argument(
+        "--gamma-s",
+        nargs="+",
+        type=float,
+        default=list(drft.PAPER_GAMMA_S),
+        help="gamma_s [J/m^2], >= 0; DRFT uses the paper's tensile fit c = sigma(gamma_s) (default "
+        + " ".join(f"{g:g}" for g in drft.PAPER_GAMMA_S)
+        + ")",
+    )
     mp.add_argument("--from-csv", type=Path, default=None, help="plot this map table (sweep schema) instead")
     mp.add_argument("--out", type=Path, required=True, help="output folder")
-    mp.add_argument("--format", default=FIGURE_FORMATS[0], choices=list(FIGURE_FORMATS),
-                    help=f"figure format (default {FIGURE_FORMATS[0]})")
-    ct = sub.add_parser("contours", help="trajectory contours (any trajectories) and depth / run-out maps",
-                        description="Without trajectory options: the paper's Figure matlab_implementation "
-                                    f"(Fr {CONTOUR_FROUDE:g}, {CONTOUR_ANGLE:g} deg, c = "
-                                    + " and ".join(f"{c:g}" for c in CONTOUR_COHESIONS_EARTH)
-                                    + " Pa Bond-scaled, three gravities, scaled coordinates) and contour maps of "
-                                      "depth and run-out. With --speeds/--froude and --angles (and/or --csv): "
-                                      "those trajectories, one panel.")
+    mp.add_argument(
+        "--format",
+        default=FIGURE_FORMATS[0],
+        choices=list(FIGURE_FORMATS),
+        help=f"figure format (default {FIGURE_FORMATS[0]})",
+    )
+    ct = sub.add_parser(
+        "contours",
+        help="trajectory contours (any trajectories) and depth / run-out maps",
+        description="Without trajectory options: the paper's Figure matlab_implementation "
+        f"(Fr {CONTOUR_FROUDE:g}, {CONTOUR_ANGLE:g} deg, c = "
+        + " and ".join(f"{c:g}" for c in CONTOUR_COHESIONS_EARTH)
+        + " Pa Bond-scaled, three gravities, scaled coordinates) and contour maps of "
+        "depth and run-out. With --speeds/--froude and --angles (and/or --csv): "
+        "those trajectories, one panel.",
+    )
     ct.add_argument("--out", type=Path, required=True, help="output folder")
-    ct.add_argument("--format", default=FIGURE_FORMATS[0], choices=list(FIGURE_FORMATS),
-                    help=f"figure format (default {FIGURE_FORMATS[0]})")
+    ct.add_argument(
+        "--format",
+        default=FIGURE_FORMATS[0],
+        choices=list(FIGURE_FORMATS),
+        help=f"figure format (default {FIGURE_FORMATS[0]})",
+    )
     ct.add_argument("--gravity", nargs="+", default=None, help="gravities (names or m/s^2; default earth)")
     cv = ct.add_mutually_exclusive_group()
     cv.add_argument("--speeds", nargs="+", type=float, default=None, help="impact speeds [m/s]")
-    cv.add_argument("--froude", nargs="+", type=float, default=None,
-                    help=f"Froude numbers (default figure: {CONTOUR_FROUDE:g})")
-    ct.add_argument("--angle", "--angles", dest="angles", nargs="+", type=float, default=None,
-                    help=f"impact angles [deg] (default figure: {CONTOUR_ANGLE:g})")
+    cv.add_argument(
+        "--froude",
+        nargs="+",
+        type=float,
+        default=None,
+        help=f"Froude numbers (default figure: {CONTOUR_FROUDE:g})",
+    )
+    ct.add_argument(
+        "--angle",
+        "--angles",
+        dest="angles",
+        nargs="+",
+        type=float,
+        default=None,
+        help=f"impact angles [deg] (default figure: {CONTOUR_ANGLE:g})",
+    )
     cc = ct.add_mutually_exclusive_group()
-    cc.add_argument("--cohesion", nargs="+", type=float, default=None, help="cohesive tractions [Pa] (default 0)")
-    cc.add_argument("--bond", nargs="+", type=float, default=None, help="Bond numbers rho g a / c (inf: none)")
-    ct.add_argument("--csv", nargs="+", type=Path, default=None,
-                    help="trajectory CSVs written by `drft simulate --out` to draw as well")
+    cc.add_argument(
+        "--cohesion", nargs="+", type=float, default=None, help="cohesive tractions [Pa] (default 0)"
+    )
+    cc.add_argument(
+        "--bond", nargs="+", type=float, default=None, help="Bond numbers rho g a / c (inf: none)"
+    )
+    ct.add_argument(
+        "--csv",
+        nargs="+",
+        type=Path,
+        default=None,
+        help="trajectory CSVs written by `drft simulate --out` to draw as well",
+    )
     ct.add_argument("--si", action="store_true", help="axes in metres (default: scaled, x/a and z/a)")
-    ct.add_argument("--outline-every", type=float, default=2.0,
-                    help="time between disc outlines [sqrt(a/g)], >= 0 (default 2)")
-    ct.add_argument("--start", default="release", choices=["release", "contact"], help="start of the trajectories")
+    ct.add_argument(
+        "--outline-every",
+        type=float,
+        default=2.0,
+        help="time between disc outlines [sqrt(a/g)], >= 0 (default 2)",
+    )
+    ct.add_argument(
+        "--start", default="release", choices=["release", "contact"], help="start of the trajectories"
+    )
     medium_args(ct)
 
 
@@ -89,16 +136,21 @@ def _map(args) -> int:
     write_csv(out / "published_lines.csv", lines)
     print(f"figure {path}; tables in {out} ({len(df)} cases, {df['speed'].nunique()} speeds)")
     for _, row in lines.iterrows():
-        print(f"  g {row['g']:g} gamma_s {row['gamma_s']:.3g}: pi5 {row['pi5_min']:.3g}..{row['pi5_max']:.3g}; "
-              f"published lines real on {100 * row['fraction_real_rc']:.0f}% (rc) / "
-              f"{100 * row['fraction_real_ro']:.0f}% (ro) of the speeds")
+        print(
+            f"  g {row['g']:g} gamma_s {row['gamma_s']:.3g}: pi5 {row['pi5_min']:.3g}..{row['pi5_max']:.3g}; "
+            f"published lines real on {100 * row['fraction_real_rc']:.0f}% (rc) / "
+            f"{100 * row['fraction_real_ro']:.0f}% (ro) of the speeds"
+        )
     return 0
 
 
 def _own_trajectories(args) -> bool:
     """Whether the options ask for their own trajectories rather than the paper's figure."""
-    return any(v is not None for v in (args.speeds, args.csv, args.gravity, args.cohesion, args.bond)) or (
-        args.froude is not None and len(args.froude) > 1) or (args.angles is not None and len(args.angles) > 1)
+    return (
+        any(v is not None for v in (args.speeds, args.csv, args.gravity, args.cohesion, args.bond))
+        or (args.froude is not None and len(args.froude) > 1)
+        or (args.angles is not None and len(args.angles) > 1)
+    )
 
 
 def _paper_figure(args, out: Path) -> int:
@@ -134,37 +186,53 @@ def _contours(args) -> int:
     from .figures import TRAJECTORY_TABLE_UNITS, read_trajectory_csv, trajectory_panel, trajectory_table
 
     out = out_folder(args.out, "--out")
-    drft._errors.check_range("--outline-every", args.outline_every, 0.0, float("inf"), hi_open=True,
-                             unit="sqrt(a/g)")
+    drft._errors.check_range(
+        "--outline-every", args.outline_every, 0.0, float("inf"), hi_open=True, unit="sqrt(a/g)"
+    )
     if not _own_trajectories(args):
         return _paper_figure(args, out)
     impactor = impactor_from(args)
     medium = medium_from(args, impactor)
     gravities = [drft.resolve_gravity(g) for g in (args.gravity or ["earth"])]
-    csvs = [read_trajectory_csv(p, g=gravities[0], radius=impactor.radius, parameter="--csv") for p in args.csv or []]
+    csvs = [
+        read_trajectory_csv(p, g=gravities[0], radius=impactor.radius, parameter="--csv")
+        for p in args.csv or []
+    ]
     cases = []
     if args.speeds is not None or args.froude is not None or args.angles is not None:
         if args.angles is None:
-            raise drft.ParameterError("--angles", None, "one or more impact angles [deg] with --speeds/--froude")
+            raise drft.ParameterError(
+                "--angles", None, "one or more impact angles [deg] with --speeds/--froude"
+            )
         if args.speeds is None and args.froude is None:
             raise drft.ParameterError("--speeds", None, "--speeds or --froude with --angles")
         for g in gravities:
-            speeds = args.speeds if args.speeds is not None else [
-                drft.speed_from_froude(f, g, impactor.radius) for f in args.froude]
-            cohesions = ([drft.traction_from_bond(bo, g, impactor.radius, impactor.density) for bo in args.bond]
-                         if args.bond is not None else args.cohesion or [medium.cohesion])
+            speeds = (
+                args.speeds
+                if args.speeds is not None
+                else [drft.speed_from_froude(f, g, impactor.radius) for f in args.froude]
+            )
+            cohesions = (
+                [drft.traction_from_bond(bo, g, impactor.radius, impactor.density) for bo in args.bond]
+                if args.bond is not None
+                else args.cohesion or [medium.cohesion]
+            )
             for c in cohesions:
                 med = medium_from(args, impactor, c)
                 for v in speeds:
                     for ang in args.angles:
-                        drft.initial_state(impactor, g, v, ang, start=args.start)  # checks speed, angle, start
+                        drft.initial_state(
+                            impactor, g, v, ang, start=args.start
+                        )  # checks speed, angle, start
                         cases.append((g, v, ang, med))
     trajs, labels = [], []
     for g, v, ang, med in cases:  # every case checked above; now compute
         tr = drft.simulate(gravity=g, speed=v, angle_deg=ang, impactor=impactor, medium=med, start=args.start)
         trajs.append(tr)
-        labels.append(f"{drft.gravity_name(g)} Fr {drft.froude(v, g, impactor.radius):.3g} {ang:g} deg "
-                      f"c {med.cohesion:.3g} Pa: {tr.outcome}")
+        labels.append(
+            f"{drft.gravity_name(g)} Fr {drft.froude(v, g, impactor.radius):.3g} {ang:g} deg "
+            f"c {med.cohesion:.3g} Pa: {tr.outcome}"
+        )
     table = pd.concat([trajectory_table(trajs, labels), *csvs], ignore_index=True)
     headless()
     fig = trajectory_panel(table, si=args.si, outline_every=args.outline_every)
@@ -178,7 +246,17 @@ HANDLERS: dict = {"map": _map, "contours": _contours}
 #: Library parameter names and the flags that set them, per subcommand.
 FLAGS = {
     "map": {"gravity": "--gravity", "gravities": "--gravity", "gamma_s": "--gamma-s"},
-    "contours": {**MEDIUM_FLAGS, "gravity": "--gravity", "gravities": "--gravity", "speed": "--speeds",
-                 "froude": "--froude", "angle_deg": "--angles", "cohesion": "--cohesion", "cohesion_earth": "--cohesion",
-                 "bond": "--bond", "outline_every": "--outline-every", "start": "--start"},
+    "contours": {
+        **MEDIUM_FLAGS,
+        "gravity": "--gravity",
+        "gravities": "--gravity",
+        "speed": "--speeds",
+        "froude": "--froude",
+        "angle_deg": "--angles",
+        "cohesion": "--cohesion",
+        "cohesion_earth": "--cohesion",
+        "bond": "--bond",
+        "outline_every": "--outline-every",
+        "start": "--start",
+    },
 }

@@ -17,31 +17,64 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     from ._paper import COLLAPSE_ANGLE, COLLAPSE_COHESION_EARTH, COLLAPSE_FROUDE
 
     d = {"froude": COLLAPSE_FROUDE, "angle_deg": COLLAPSE_ANGLE, "cohesion_earth": COLLAPSE_COHESION_EARTH}
-    sc = sub.add_parser("scaling", help="Froude/Bond collapse: symbolic and numerical",
-                        description="Symbolic residual of the scaled equations and numerical collapse across gravities.")
-    sc.add_argument("--froude", type=float, default=None,
-                    help=f"Froude number of the numerical check (default {d['froude']:g})")
-    sc.add_argument("--angle", type=float, default=None, help=f"impact angle [deg] (default {d['angle_deg']:g})")
-    sc.add_argument("--cohesion", type=float, default=None,
-                    help=f"Earth cohesive traction [Pa] (default {d['cohesion_earth']:g})")
+    sc = sub.add_parser(
+        "scaling",
+        help="Froude/Bond collapse: symbolic and numerical",
+        description="Symbolic residual of the scaled equations and numerical collapse across gravities.",
+    )
+    sc.add_argument(
+        "--froude",
+        type=float,
+        default=None,
+        help=f"Froude number of the numerical check (default {d['froude']:g})",
+    )
+    sc.add_argument(
+        "--angle", type=float, default=None, help=f"impact angle [deg] (default {d['angle_deg']:g})"
+    )
+    sc.add_argument(
+        "--cohesion",
+        type=float,
+        default=None,
+        help=f"Earth cohesive traction [Pa] (default {d['cohesion_earth']:g})",
+    )
     sc.add_argument("--json", action="store_true", help="print one JSON object (non-finite values: null)")
-    rp = sub.add_parser("reproduce", help="the study: figures, tables and report.md",
-                        description="Reproduce the paper's claims from the bundled DEM reference and fresh DRFT runs.")
+    rp = sub.add_parser(
+        "reproduce",
+        help="the study: figures, tables and report.md",
+        description="Reproduce the paper's claims from the bundled DEM reference and fresh DRFT runs.",
+    )
     rp.add_argument("--quick", action="store_true", help="reduced maps, no calibration (a few minutes)")
     rp.add_argument("--out", type=Path, default=Path("report"), help="report folder (default ./report)")
-    rp.add_argument("--format", default=FIGURE_FORMATS[0], choices=list(FIGURE_FORMATS),
-                    help=f"figure format (default {FIGURE_FORMATS[0]})")
+    rp.add_argument(
+        "--format",
+        default=FIGURE_FORMATS[0],
+        choices=list(FIGURE_FORMATS),
+        help=f"figure format (default {FIGURE_FORMATS[0]})",
+    )
     fp = sub.add_parser("fit", help="fit coefficients to DEM records", description="Fit DRFT coefficients.")
     fsub = fp.add_subparsers(dest="fit_command", required=True, parser_class=type(fp))
-    pl = fsub.add_parser("plate", help="alpha and lambda from plate-drag records",
-                         description="alpha_x, alpha_z and lambda from plate runs (CSV with run_id, speed, height) "
-                                     "and records (CSV with run_id, depth_centroid, fx, fz).")
-    pl.add_argument("runs", type=Path, metavar="RUNS", help="plate runs CSV (run_id, speed [m/s], height [m])")
-    pl.add_argument("records", type=Path, metavar="RECORDS",
-                    help="plate records CSV (run_id, depth_centroid [m], fx, fz [N/m])")
+    pl = fsub.add_parser(
+        "plate",
+        help="alpha and lambda from plate-drag records",
+        description="alpha_x, alpha_z and lambda from plate runs (CSV with run_id, speed, height) "
+        "and records (CSV with run_id, depth_centroid, fx, fz).",
+    )
+    pl.add_argument(
+        "runs", type=Path, metavar="RUNS", help="plate runs CSV (run_id, speed [m/s], height [m])"
+    )
+    pl.add_argument(
+        "records",
+        type=Path,
+        metavar="RECORDS",
+        help="plate records CSV (run_id, depth_centroid [m], fx, fz [N/m])",
+    )
     rho_c = drft.Medium().critical_density
-    pl.add_argument("--rho-c", type=float, default=rho_c,
-                    help=f"critical density [kg/m^3] (default packing x grain density = {rho_c:g})")
+    pl.add_argument(
+        "--rho-c",
+        type=float,
+        default=rho_c,
+        help=f"critical density [kg/m^3] (default packing x grain density = {rho_c:g})",
+    )
     pl.add_argument("--json", action="store_true", help="print one JSON object (non-finite values: null)")
 
 
@@ -49,8 +82,11 @@ def _scaling(args) -> int:
     from ._io import json_text
     from .scaling import scaling_report
 
-    given = {k: v for k, v in (("froude", args.froude), ("angle_deg", args.angle), ("cohesion_earth", args.cohesion))
-             if v is not None}
+    given = {
+        k: v
+        for k, v in (("froude", args.froude), ("angle_deg", args.angle), ("cohesion_earth", args.cohesion))
+        if v is not None
+    }
     rep = scaling_report(**given)
     if args.json:
         print(json_text(rep))
@@ -64,9 +100,13 @@ def _scaling(args) -> int:
     print("Per-element 2D tractions (Fx, Fz, torque), starred minus s^2 x unstarred:")
     print(f"  scaled:   {rep['element_residual']}")
     print(f"  unscaled: {rep['element_residual_unscaled']}")
-    print(f"Numerical (Fr {rep['froude']:g}, {rep['angle_deg']:g} deg, c = {rep['cohesion_earth']:g} Pa on Earth):")
+    print(
+        f"Numerical (Fr {rep['froude']:g}, {rep['angle_deg']:g} deg, c = {rep['cohesion_earth']:g} Pa on Earth):"
+    )
     print(f"  Bond-scaled c: max deviation {rep['max_deviation']:.3g} a, outcomes {rep['outcomes']}")
-    print(f"  unscaled c:    max deviation {rep['max_deviation_unscaled']:.3g} a, outcomes {rep['outcomes_unscaled']}")
+    print(
+        f"  unscaled c:    max deviation {rep['max_deviation_unscaled']:.3g} a, outcomes {rep['outcomes_unscaled']}"
+    )
     return 0
 
 
@@ -91,9 +131,11 @@ def _fit(args) -> int:
     if args.json:
         print(json_text({**f, "runs": per}))
         return 0
-    print(f"alpha_x = {f['alpha_x'] / 1e6:.4g} +- {f['alpha_x_err'] / 1e6:.2g} N/cm^3, "
-          f"alpha_z = {f['alpha_z'] / 1e6:.4g} +- {f['alpha_z_err'] / 1e6:.2g} N/cm^3, "
-          f"lambda = {f['lambda']:.4g} +- {f['lambda_err']:.2g}, zeta(li2013) = {f['zeta_li2013']:.4g} N/m^3")
+    print(
+        f"alpha_x = {f['alpha_x'] / 1e6:.4g} +- {f['alpha_x_err'] / 1e6:.2g} N/cm^3, "
+        f"alpha_z = {f['alpha_z'] / 1e6:.4g} +- {f['alpha_z_err'] / 1e6:.2g} N/cm^3, "
+        f"lambda = {f['lambda']:.4g} +- {f['lambda_err']:.2g}, zeta(li2013) = {f['zeta_li2013']:.4g} N/m^3"
+    )
     return 0
 
 

@@ -201,8 +201,9 @@ def _nearest_existing(path: Path) -> Path:
     return Path(".")  # pragma: no cover - "." or "/" always exists
 
 
-def check_output_path(path: str | os.PathLike, *, parameter: str = "out", directory: bool = False,
-                      exists_ok: bool = True) -> Path:
+def check_output_path(
+    path: str | os.PathLike, *, parameter: str = "out", directory: bool = False, exists_ok: bool = True
+) -> Path:
     """Refuse an output path that cannot be written, before any computation.
 
     Arguments:
@@ -224,7 +225,9 @@ def check_output_path(path: str | os.PathLike, *, parameter: str = "out", direct
     what = "folder" if directory else "file"
     if p.exists() or p.is_symlink():
         if not exists_ok:
-            raise ParameterError(parameter, str(p), f"a path that does not exist yet (not overwriting an existing {what})")
+            raise ParameterError(
+                parameter, str(p), f"a path that does not exist yet (not overwriting an existing {what})"
+            )
         if directory and not p.is_dir():
             raise ParameterError(parameter, str(p), "a folder (this is an existing file)")
         if not directory and p.is_dir():
@@ -279,7 +282,13 @@ class Column:
         elif self.kind == "text":
             text = "non-empty text"
         else:
-            text = ("an integer" if self.kind == "integer" else "a finite number" if not self.inf_ok else "a number")
+            text = (
+                "an integer"
+                if self.kind == "integer"
+                else "a finite number"
+                if not self.inf_ok
+                else "a number"
+            )
             if self.lo > -math.inf and self.hi < math.inf:
                 text += f" in {'(' if self.lo_open else '['}{self.lo:g}, {self.hi:g}{')' if self.hi_open else ']'}"
             elif self.lo > -math.inf:
@@ -304,7 +313,9 @@ class Column:
         finite = np.isfinite(x)
         ok = finite | (np.isinf(x) & self.inf_ok)
         with np.errstate(invalid="ignore"):
-            ok &= (x > self.lo if self.lo_open else x >= self.lo) & (x < self.hi if self.hi_open else x <= self.hi)
+            ok &= (x > self.lo if self.lo_open else x >= self.lo) & (
+                x < self.hi if self.hi_open else x <= self.hi
+            )
             if self.kind == "integer":
                 ok &= ~finite | ((np.floor(x) == x) & (np.abs(x) < 2.0**63))
         bad = wrong | (missing & ~np.bool_(self.missing_ok)) | (~missing & ~wrong & ~ok)
@@ -375,8 +386,12 @@ class Schema:
         """This schema restricted to `names` (all required)."""
         cols = tuple(replace(self[n], required=True) for n in names)
         keep = {c.name for c in cols}
-        return Schema(name or self.name, cols, self.key if self.key in keep else None,
-                      tuple(u for u in self.unique if u in keep))
+        return Schema(
+            name or self.name,
+            cols,
+            self.key if self.key in keep else None,
+            tuple(u for u in self.unique if u in keep),
+        )
 
     def describe(self) -> str:
         """The required columns, in words."""
@@ -392,7 +407,9 @@ def _cell(v: Any) -> Any:
     return v.item() if isinstance(v, np.generic) else v
 
 
-def validate_frame(df: pd.DataFrame, schema: Schema, *, parameter: str, source: str | None = None) -> pd.DataFrame:
+def validate_frame(
+    df: pd.DataFrame, schema: Schema, *, parameter: str, source: str | None = None
+) -> pd.DataFrame:
     """Check a table against `schema` and return a copy with its columns converted.
 
     Arguments:
@@ -429,13 +446,18 @@ def validate_frame(df: pd.DataFrame, schema: Schema, *, parameter: str, source: 
         out[col.name] = values.astype(str) if values.dtype == object else values
     if first is not None:
         row, _, col = first
-        raise ParameterError(_row_name(where, df, schema, row, col.name), _cell(df[col.name].iloc[row]), col.accepted())
+        raise ParameterError(
+            _row_name(where, df, schema, row, col.name), _cell(df[col.name].iloc[row]), col.accepted()
+        )
     for name in schema.unique:
         dup = out[name].duplicated(keep="first").to_numpy()
         if dup.any():
             row = int(np.argmax(dup))
-            raise ParameterError(_row_name(where, df, schema, row, name), _cell(df[name].iloc[row]),
-                                 f"a value not used in any earlier row (each {name} once)")
+            raise ParameterError(
+                _row_name(where, df, schema, row, name),
+                _cell(df[name].iloc[row]),
+                f"a value not used in any earlier row (each {name} once)",
+            )
     return out
 
 
@@ -463,8 +485,9 @@ def _read_text(path: Path, parameter: str) -> str:
     try:
         return data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
-        raise ParameterError(where, f"bytes that are not UTF-8 text (at byte {exc.start})",
-                             "a CSV file of UTF-8 text") from None
+        raise ParameterError(
+            where, f"bytes that are not UTF-8 text (at byte {exc.start})", "a CSV file of UTF-8 text"
+        ) from None
 
 
 def _parse_csv(text: str, where: str, schema: Schema) -> pd.DataFrame:
@@ -475,22 +498,32 @@ def _parse_csv(text: str, where: str, schema: Schema) -> pd.DataFrame:
     rows: list[list[str]] = []
     try:
         for fields in reader:
-            if not fields or (len(fields) == 1 and not fields[0].strip() and (header is None or len(header) > 1)):
+            if not fields or (
+                len(fields) == 1 and not fields[0].strip() and (header is None or len(header) > 1)
+            ):
                 continue  # a blank line
             if header is None:
                 header = [f.strip() for f in fields]
             elif len(fields) != len(header):
-                raise ParameterError(f"{where}, line {reader.line_num}", f"{len(fields)} fields",
-                                     f"{len(header)} fields, as in the header")
+                raise ParameterError(
+                    f"{where}, line {reader.line_num}",
+                    f"{len(fields)} fields",
+                    f"{len(header)} fields, as in the header",
+                )
             else:
                 rows.append(fields)
     except csv.Error as exc:
-        raise ParameterError(f"{where}, line {reader.line_num}", "malformed CSV", f"CSV text ({exc})") from None
+        raise ParameterError(
+            f"{where}, line {reader.line_num}", "malformed CSV", f"CSV text ({exc})"
+        ) from None
     if header is None:  # only blank fields, e.g. a lone quote
         raise ParameterError(where, "no header row", f"{schema.describe()}: a header and at least one row")
     if "" in header:
-        raise ParameterError(where, f"an empty name in the header (column {header.index('') + 1})",
-                             "a header naming every column")
+        raise ParameterError(
+            where,
+            f"an empty name in the header (column {header.index('') + 1})",
+            "a header naming every column",
+        )
     if not rows:
         raise ParameterError(where, "a header and no rows", f"{schema.describe()}, and at least one row")
     return pd.DataFrame(rows, columns=header, dtype=object)

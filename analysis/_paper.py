@@ -3,8 +3,14 @@
 
 from __future__ import annotations
 
-__all__ = ["CONTOUR_FROUDE", "CONTOUR_ANGLE", "CONTOUR_COHESIONS_EARTH", "COLLAPSE_FROUDE", "COLLAPSE_ANGLE",
-           "COLLAPSE_COHESION_EARTH"]
+__all__ = [
+    "CONTOUR_FROUDE",
+    "CONTOUR_ANGLE",
+    "CONTOUR_COHESIONS_EARTH",
+    "COLLAPSE_FROUDE",
+    "COLLAPSE_ANGLE",
+    "COLLAPSE_COHESION_EARTH",
+]
 
 #: The paper's Figure matlab_implementation: Froude number, angle [deg] and Earth cohesions [Pa].
 CONTOUR_FROUDE: float = 25.7

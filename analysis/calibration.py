@@ -25,7 +25,15 @@ import optimistix as optx
 import drft
 from drft._solver import DT0, vector_field
 
-__all__ = ["CALIBRATION_SETTINGS", "FAILED_POSITION", "TargetTrajectory", "positions", "residuals", "calibrate", "to_si"]
+__all__ = [
+    "CALIBRATION_SETTINGS",
+    "FAILED_POSITION",
+    "TargetTrajectory",
+    "positions",
+    "residuals",
+    "calibrate",
+    "to_si",
+]
 
 
 class TargetTrajectory(eqx.Module):
@@ -65,8 +73,13 @@ FAILED_POSITION = 1e3
 CALIBRATION_SETTINGS = drft.SolverSettings(rtol=1e-7, atol=1e-9, max_steps=20000)
 
 
-def positions(log_k: jax.Array, target: TargetTrajectory, alpha_model="li2013",
-              settings: drft.SolverSettings = CALIBRATION_SETTINGS, forward: bool = False) -> jax.Array:
+def positions(
+    log_k: jax.Array,
+    target: TargetTrajectory,
+    alpha_model="li2013",
+    settings: drft.SolverSettings = CALIBRATION_SETTINGS,
+    forward: bool = False,
+) -> jax.Array:
     """DRFT centre positions (N, 2) [a] at the target's times for k = exp(log_k); no events.
 
     The equations of motion are drft's own (`drft.vector_field`), integrated as the drft
@@ -84,11 +97,17 @@ def positions(log_k: jax.Array, target: TargetTrajectory, alpha_model="li2013",
         return vector_field(y, k, alpha_model, settings.n_gauss, settings.cohesion_depth)
 
     sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(field), diffrax.Tsit5(), target.t[0], target.t[-1], DT0, target.y0,
+        diffrax.ODETerm(field),
+        diffrax.Tsit5(),
+        target.t[0],
+        target.t[-1],
+        DT0,
+        target.y0,
         saveat=diffrax.SaveAt(ts=target.t),
         stepsize_controller=diffrax.PIDController(rtol=settings.rtol, atol=settings.atol),
         max_steps=settings.max_steps,
-        adjoint=diffrax.ForwardMode() if forward else diffrax.RecursiveCheckpointAdjoint(), throw=False,
+        adjoint=diffrax.ForwardMode() if forward else diffrax.RecursiveCheckpointAdjoint(),
+        throw=False,
     )
     ok = sol.result == diffrax.RESULTS.successful
     return jnp.where(ok, sol.ys[:, :2], FAILED_POSITION)
@@ -96,16 +115,24 @@ def positions(log_k: jax.Array, target: TargetTrajectory, alpha_model="li2013",
 
 def residuals(log_k, targets: Sequence[TargetTrajectory], **kw) -> jax.Array:
     """Stacked position residuals [a] of all targets, normalised by sqrt(samples)."""
-    return jnp.concatenate([
-        ((positions(log_k, tg, **kw) - tg.xz) / math.sqrt(tg.t.shape[0])).ravel() for tg in targets
-    ])
+    return jnp.concatenate(
+        [((positions(log_k, tg, **kw) - tg.xz) / math.sqrt(tg.t.shape[0])).ravel() for tg in targets]
+    )
 
 
 _NAMES = ("k_alpha", "k_lam", "k_coh")
 
 
-def calibrate(targets: Sequence[TargetTrajectory], k0: drft.Coefficients, *, fixed: Sequence[str] = (),
-              max_iterations: int = 60, tol: float = 1e-6, max_steps: int | None = None, **kw) -> dict:
+def calibrate(
+    targets: Sequence[TargetTrajectory],
+    k0: drft.Coefficients,
+    *,
+    fixed: Sequence[str] = (),
+    max_iterations: int = 60,
+    tol: float = 1e-6,
+    max_steps: int | None = None,
+    **kw,
+) -> dict:
     """Fit one k to all `targets` (Levenberg-Marquardt, forward-mode Jacobian).
 
     Arguments:
@@ -129,8 +156,12 @@ def calibrate(targets: Sequence[TargetTrajectory], k0: drft.Coefficients, *, fix
         ParameterError: a name in `fixed` is unknown, or a fitted entry of k0 is not > 0.
     """
     if max_steps is not None:
-        warnings.warn("calibrate(max_steps=...) is deprecated: it counts optimiser iterations, use max_iterations "
-                      "(the ODE's step limit is settings.max_steps)", DeprecationWarning, stacklevel=2)
+        warnings.warn(
+            "calibrate(max_steps=...) is deprecated: it counts optimiser iterations, use max_iterations "
+            "(the ODE's step limit is settings.max_steps)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
         max_iterations = max_steps
     for name in fixed:
         if name not in _NAMES:
@@ -139,7 +170,9 @@ def calibrate(targets: Sequence[TargetTrajectory], k0: drft.Coefficients, *, fix
     free = np.array([n not in fixed for n in _NAMES])
     for n, v, f in zip(_NAMES, start, free, strict=True):
         if f and not v > 0:
-            raise drft.ParameterError(f"k0.{n}", float(v), "> 0 when fitted (fitted in log form); or name it in fixed")
+            raise drft.ParameterError(
+                f"k0.{n}", float(v), "> 0 when fitted (fitted in log form); or name it in fixed"
+            )
     with np.errstate(divide="ignore"):  # log(0) = -inf for a fixed zero: exp gives 0 back
         log_start = jnp.asarray(np.log(start))
     idx = jnp.asarray(np.flatnonzero(free))
@@ -148,8 +181,14 @@ def calibrate(targets: Sequence[TargetTrajectory], k0: drft.Coefficients, *, fix
         return log_start.at[idx].set(p)
 
     solver = optx.LevenbergMarquardt(rtol=tol, atol=tol)
-    sol = optx.least_squares(lambda p, _: residuals(full(p), targets, forward=True, **kw), solver, log_start[idx],
-                             max_steps=max_iterations, throw=False, options={"jac": "fwd"})
+    sol = optx.least_squares(
+        lambda p, _: residuals(full(p), targets, forward=True, **kw),
+        solver,
+        log_start[idx],
+        max_steps=max_iterations,
+        throw=False,
+        options={"jac": "fwd"},
+    )
     log_k = full(sol.value)
     k = np.exp(np.asarray(log_k))
     xz = [positions(log_k, tg, **kw) for tg in targets]
@@ -160,13 +199,27 @@ def calibrate(targets: Sequence[TargetTrajectory], k0: drft.Coefficients, *, fix
     # weighting `residuals` gives the optimiser).
     ms = [float(jnp.mean(jnp.sum((p - tg.xz) ** 2, axis=1))) for p, tg in zip(xz, targets, strict=True)]
     rms = math.sqrt(sum(ms) / (2 * len(targets))) if solved else float("nan")
-    return {"k_alpha": float(k[0]), "k_lam": float(k[1]), "k_coh": float(k[2]), "rms": rms,
-            "converged": bool(sol.result == optx.RESULTS.successful) and solved, "solved": solved,
-            "iterations": int(sol.stats["num_steps"]), "steps": int(sol.stats["num_steps"])}
+    return {
+        "k_alpha": float(k[0]),
+        "k_lam": float(k[1]),
+        "k_coh": float(k[2]),
+        "rms": rms,
+        "converged": bool(sol.result == optx.RESULTS.successful) and solved,
+        "solved": solved,
+        "iterations": int(sol.stats["num_steps"]),
+        "steps": int(sol.stats["num_steps"]),
+    }
 
 
-def to_si(k_alpha: float, k_lam: float, k_coh: float, *, g: float, impactor: drft.Impactor | None = None,
-          critical_density: float | None = None) -> dict:
+def to_si(
+    k_alpha: float,
+    k_lam: float,
+    k_coh: float,
+    *,
+    g: float,
+    impactor: drft.Impactor | None = None,
+    critical_density: float | None = None,
+) -> dict:
     """Fitted groups back in SI at gravity `g` [m/s^2], inverting `drft.coefficients`.
 
     Returns:
@@ -177,7 +230,9 @@ def to_si(k_alpha: float, k_lam: float, k_coh: float, *, g: float, impactor: drf
     imp = impactor or drft.Impactor()
     rho_c = drft.Medium().critical_density if critical_density is None else critical_density
     zeta = k_alpha * math.pi * imp.density * drft.EARTH_GRAVITY
-    return {"zeta_earth": float(zeta),
-            "alpha_x": float(zeta * g / drft.EARTH_GRAVITY * drft.li2013_plate_drag_generic()),
-            "lambda": float(k_lam * math.pi * imp.density / rho_c),
-            "cohesion": float(k_coh * math.pi * imp.density * g * imp.radius)}
+    return {
+        "zeta_earth": float(zeta),
+        "alpha_x": float(zeta * g / drft.EARTH_GRAVITY * drft.li2013_plate_drag_generic()),
+        "lambda": float(k_lam * math.pi * imp.density / rho_c),
+        "cohesion": float(k_coh * math.pi * imp.density * g * imp.radius),
+    }

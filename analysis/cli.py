@@ -60,42 +60,82 @@ def _enable_compile_cache() -> None:
 def _add_commands(sub) -> None:
     import drft
 
-    s = sub.add_parser("simulate", help="one impact", description="Integrate one impact and print its summary.")
+    s = sub.add_parser(
+        "simulate", help="one impact", description="Integrate one impact and print its summary."
+    )
     s.add_argument("--gravity", default="earth", help="earth, moon, bennu or g in m/s^2 (default earth)")
     sp = s.add_mutually_exclusive_group(required=True)
     sp.add_argument("--speed", type=float, help="impact speed [m/s]")
     sp.add_argument("--froude", type=float, help="Froude number v / sqrt(g a) [-]")
-    s.add_argument("--angle", type=float, required=True, help="impact angle from the horizontal [deg], in (0, 90]")
+    s.add_argument(
+        "--angle", type=float, required=True, help="impact angle from the horizontal [deg], in (0, 90]"
+    )
     sc = s.add_mutually_exclusive_group()
     sc.add_argument("--cohesion", type=float, help="cohesive traction c [Pa] (default 0)")
     sc.add_argument("--bond", type=float, help="Bond number rho g a / c [-] (inf: cohesionless)")
-    s.add_argument("--start", default="release", choices=["release", "contact"],
-                   help="start 2 cm above the surface (release) or at first contact")
+    s.add_argument(
+        "--start",
+        default="release",
+        choices=["release", "contact"],
+        help="start 2 cm above the surface (release) or at first contact",
+    )
     medium_args(s)
     s.add_argument("--out", type=Path, help="write the trajectory as CSV t,x,z,phi,u,w,omega (SI)")
-    s.add_argument("--dt", type=float, default=None,
-                   help=f"output time step [s] (default: {drft.SolverSettings().n_save} rows over the trajectory's "
-                        "own duration)")
-    s.add_argument("--plot", type=Path, default=None, help="draw the trajectory to this figure file (png, pdf, svg)")
+    s.add_argument(
+        "--dt",
+        type=float,
+        default=None,
+        help=f"output time step [s] (default: {drft.SolverSettings().n_save} rows over the trajectory's "
+        "own duration)",
+    )
+    s.add_argument(
+        "--plot", type=Path, default=None, help="draw the trajectory to this figure file (png, pdf, svg)"
+    )
     s.add_argument("--json", action="store_true", help="print one JSON object (non-finite values: null)")
 
-    w = sub.add_parser("sweep", help="a behaviour-map grid (default: the paper's)",
-                       description="Speeds x angles per gravity and cohesion (default: the paper's Earth speeds, "
-                                   "Froude-scaled, x its angles); each trajectory stops once its outcome is certain.")
-    w.add_argument("--gravity", nargs="+", default=["earth", "moon", "bennu"], help="gravities (names or m/s^2)")
+    w = sub.add_parser(
+        "sweep",
+        help="a behaviour-map grid (default: the paper's)",
+        description="Speeds x angles per gravity and cohesion (default: the paper's Earth speeds, "
+        "Froude-scaled, x its angles); each trajectory stops once its outcome is certain.",
+    )
+    w.add_argument(
+        "--gravity", nargs="+", default=["earth", "moon", "bennu"], help="gravities (names or m/s^2)"
+    )
     wv = w.add_mutually_exclusive_group()
-    wv.add_argument("--speeds", nargs="+", type=float, default=None,
-                    help="Earth impact speeds [m/s], Froude-scaled to each gravity (default: "
-                         f"{min(drft.PAPER_SPEEDS):g} to {max(drft.PAPER_SPEEDS):g}, {len(drft.PAPER_SPEEDS)} speeds)")
-    wv.add_argument("--froude", nargs="+", type=float, default=None, help="Froude numbers (the same at every gravity)")
-    w.add_argument("--angles", nargs="+", type=float, default=None,
-                   help=f"impact angles [deg] (default: {min(drft.PAPER_ANGLES):g} to {max(drft.PAPER_ANGLES):g}, "
-                        f"{len(drft.PAPER_ANGLES)} angles)")
-    w.add_argument("--full", action="store_true",
-                   help="run every trajectory to rest, escape or t_max (x_final, t_end then mean the end)")
-    w.add_argument("--cohesion", nargs="+", type=float, default=[0.0], help="cohesive tractions [Pa] (default 0)")
-    w.add_argument("--cohesion-scaling", default="none", choices=["none", "bond"],
-                   help="use cohesions as given at every gravity (none) or as Earth values Bond-scaled (bond)")
+    wv.add_argument(
+        "--speeds",
+        nargs="+",
+        type=float,
+        default=None,
+        help="Earth impact speeds [m/s], Froude-scaled to each gravity (default: "
+        f"{min(drft.PAPER_SPEEDS):g} to {max(drft.PAPER_SPEEDS):g}, {len(drft.PAPER_SPEEDS)} speeds)",
+    )
+    wv.add_argument(
+        "--froude", nargs="+", type=float, default=None, help="Froude numbers (the same at every gravity)"
+    )
+    w.add_argument(
+        "--angles",
+        nargs="+",
+        type=float,
+        default=None,
+        help=f"impact angles [deg] (default: {min(drft.PAPER_ANGLES):g} to {max(drft.PAPER_ANGLES):g}, "
+        f"{len(drft.PAPER_ANGLES)} angles)",
+    )
+    w.add_argument(
+        "--full",
+        action="store_true",
+        help="run every trajectory to rest, escape or t_max (x_final, t_end then mean the end)",
+    )
+    w.add_argument(
+        "--cohesion", nargs="+", type=float, default=[0.0], help="cohesive tractions [Pa] (default 0)"
+    )
+    w.add_argument(
+        "--cohesion-scaling",
+        default="none",
+        choices=["none", "bond"],
+        help="use cohesions as given at every gravity (none) or as Earth values Bond-scaled (bond)",
+    )
     medium_args(w)
     w.add_argument("--out", type=Path, required=True, help="CSV file, one row per case")
     w.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -104,7 +144,9 @@ def _add_commands(sub) -> None:
 def _build() -> argparse.ArgumentParser:
     from . import _cli_dem, _cli_maps, _cli_study
 
-    parser = _Parser(prog="drft", description="DRFT disc impacts into granular media, with cohesion, across gravities.")
+    parser = _Parser(
+        prog="drft", description="DRFT disc impacts into granular media, with cohesion, across gravities."
+    )
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     _add_commands(sub)
     for module in (_cli_study, _cli_maps, _cli_dem):
@@ -125,16 +167,28 @@ def _simulate(args) -> int:
     g = drft.resolve_gravity(args.gravity)
     impactor = impactor_from(args)
     speed = drft.speed_from_froude(args.froude, g, impactor.radius) if args.froude is not None else args.speed
-    cohesion = (drft.traction_from_bond(args.bond, g, impactor.radius, impactor.density) if args.bond is not None
-                else args.cohesion)
+    cohesion = (
+        drft.traction_from_bond(args.bond, g, impactor.radius, impactor.density)
+        if args.bond is not None
+        else args.cohesion
+    )
     medium = medium_from(args, impactor, cohesion)
-    traj = drft.simulate(gravity=g, speed=speed, angle_deg=args.angle, impactor=impactor, medium=medium,
-                         start=args.start, dt=args.dt)
+    traj = drft.simulate(
+        gravity=g,
+        speed=speed,
+        angle_deg=args.angle,
+        impactor=impactor,
+        medium=medium,
+        start=args.start,
+        dt=args.dt,
+    )
     if traj.status == "failed":
         raise FailedComputation("the solution became non-finite (NaN); no outcome")
     if traj.outcome == "unresolved" and traj.status == "max_steps":
-        print(f"drft: warning: the solver hit its step limit after {traj.n_steps} steps; outcome unresolved",
-              file=sys.stderr)
+        print(
+            f"drft: warning: the solver hit its step limit after {traj.n_steps} steps; outcome unresolved",
+            file=sys.stderr,
+        )
     fr = drft.froude(speed, g, impactor.radius)
     if out is not None:
         write_csv(out, trajectory_frame(traj), TRAJECTORY_UNITS)
@@ -143,28 +197,50 @@ def _simulate(args) -> int:
         from .figures import trajectory_panel, trajectory_table
 
         headless()
-        fig = trajectory_panel(trajectory_table([traj], [traj.outcome]), title=(
-            f"{drft.gravity_name(g)}, Fr {fr:.3g}, {args.angle:g} deg, c = {medium.cohesion:.3g} Pa"))
+        fig = trajectory_panel(
+            trajectory_table([traj], [traj.outcome]),
+            title=(f"{drft.gravity_name(g)}, Fr {fr:.3g}, {args.angle:g} deg, c = {medium.cohesion:.3g} Pa"),
+        )
         save_figure(fig, plot, dpi=150)
     obs = traj.observables
-    info = {"gravity": g, "speed": speed, "froude": fr, "angle_deg": args.angle, "cohesion": medium.cohesion,
-            **summary(traj), "classifier": drft.CLASSIFIER_VERSION,
-            "t_contact": obs.t_contact, "x_contact": obs.x_contact, "t_deepest": obs.t_deepest,
-            "t_exit": obs.t_exit, "bottom_exit": obs.bottom_exit, "t_decided": obs.t_decided,
-            "n_flights": obs.n_flights, "rows": len(traj.t)}
+    info = {
+        "gravity": g,
+        "speed": speed,
+        "froude": fr,
+        "angle_deg": args.angle,
+        "cohesion": medium.cohesion,
+        **summary(traj),
+        "classifier": drft.CLASSIFIER_VERSION,
+        "t_contact": obs.t_contact,
+        "x_contact": obs.x_contact,
+        "t_deepest": obs.t_deepest,
+        "t_exit": obs.t_exit,
+        "bottom_exit": obs.bottom_exit,
+        "t_decided": obs.t_decided,
+        "n_flights": obs.n_flights,
+        "rows": len(traj.t),
+    }
     if args.json:
         print(json_text(info))
         return 0
     print(f"outcome    {info['outcome']}  (terminal condition: {info['status']}, {info['n_steps']} steps)")
-    print(f"impact     v = {speed:.6g} m/s (Fr {fr:.4g}) at {args.angle:g} deg, g = {g:g} m/s^2, "
-          f"c = {medium.cohesion:g} Pa")
+    print(
+        f"impact     v = {speed:.6g} m/s (Fr {fr:.4g}) at {args.angle:g} deg, g = {g:g} m/s^2, "
+        f"c = {medium.cohesion:g} Pa"
+    )
     print(f"duration   {info['t_end']:.6g} s")
     print(f"max depth  {info['max_depth'] * 1e3:.4g} mm (deepest point of the disc below the surface, exact)")
     if obs.x_contact is not None and math.isfinite(obs.x_contact):
-        print(f"contact    t = {obs.t_contact:.6g} s at x = {obs.x_contact:.6g} m (first contact, crater start)")
-    print(f"final      x = {info['x_final']:.6g} m, z = {info['z_final']:.6g} m, phi = {info['phi_final']:.4g} rad")
-    print(f"           u = {info['u_final']:.4g} m/s, w = {info['w_final']:.4g} m/s, "
-          f"omega = {info['omega_final']:.4g} rad/s")
+        print(
+            f"contact    t = {obs.t_contact:.6g} s at x = {obs.x_contact:.6g} m (first contact, crater start)"
+        )
+    print(
+        f"final      x = {info['x_final']:.6g} m, z = {info['z_final']:.6g} m, phi = {info['phi_final']:.4g} rad"
+    )
+    print(
+        f"           u = {info['u_final']:.4g} m/s, w = {info['w_final']:.4g} m/s, "
+        f"omega = {info['omega_final']:.4g} rad/s"
+    )
     if out is not None:
         print(f"trajectory written to {out} ({len(traj.t)} rows)")
     if plot is not None:
@@ -181,12 +257,24 @@ def _sweep(args) -> int:
     out = out_file(args.out, "--out")
     impactor = impactor_from(args)
     medium = medium_from(args, impactor)
-    grid = {k: v for k, v in (("speeds_earth", args.speeds), ("froudes", args.froude), ("angles_deg", args.angles))
-            if v is not None}
+    grid = {
+        k: v
+        for k, v in (("speeds_earth", args.speeds), ("froudes", args.froude), ("angles_deg", args.angles))
+        if v is not None
+    }
     with progress_bar(not args.no_progress) as tick:
-        df = sweep_frame(drft.sweep(args.gravity, args.cohesion, cohesion_scaling=args.cohesion_scaling,
-                                    impactor=impactor, medium=medium, progress=tick,
-                                    stop_when_decided=not args.full, **grid))
+        df = sweep_frame(
+            drft.sweep(
+                args.gravity,
+                args.cohesion,
+                cohesion_scaling=args.cohesion_scaling,
+                impactor=impactor,
+                medium=medium,
+                progress=tick,
+                stop_when_decided=not args.full,
+                **grid,
+            )
+        )
     write_csv(out, df, SWEEP_UNITS)
     counts = df.groupby(["gravity", "cohesion"])["outcome"].value_counts().unstack(fill_value=0)
     print(counts.to_string())
@@ -196,12 +284,31 @@ def _sweep(args) -> int:
 
 #: Library parameter names and the flags that set them, per subcommand.
 FLAGS = {
-    "simulate": {**MEDIUM_FLAGS, "gravity": "--gravity", "speed": "--speed", "froude": "--froude",
-                 "angle_deg": "--angle", "cohesion": "--cohesion", "bond": "--bond", "dt": "--dt", "start": "--start"},
-    "sweep": {**MEDIUM_FLAGS, "gravity": "--gravity", "gravities": "--gravity", "speed_earth": "--speeds",
-              "speeds_earth": "--speeds", "froude": "--froude", "froudes": "--froude", "angle_deg": "--angles",
-              "angles_deg": "--angles", "cohesion": "--cohesion", "cohesions": "--cohesion",
-              "cohesion_scaling": "--cohesion-scaling"},
+    "simulate": {
+        **MEDIUM_FLAGS,
+        "gravity": "--gravity",
+        "speed": "--speed",
+        "froude": "--froude",
+        "angle_deg": "--angle",
+        "cohesion": "--cohesion",
+        "bond": "--bond",
+        "dt": "--dt",
+        "start": "--start",
+    },
+    "sweep": {
+        **MEDIUM_FLAGS,
+        "gravity": "--gravity",
+        "gravities": "--gravity",
+        "speed_earth": "--speeds",
+        "speeds_earth": "--speeds",
+        "froude": "--froude",
+        "froudes": "--froude",
+        "angle_deg": "--angles",
+        "angles_deg": "--angles",
+        "cohesion": "--cohesion",
+        "cohesions": "--cohesion",
+        "cohesion_scaling": "--cohesion-scaling",
+    },
 }
 
 #: What is true of the outputs after Ctrl-C, per subcommand.
@@ -240,8 +347,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as exc:  # --help
         return int(exc.code or 0)
     _enable_compile_cache()
-    handlers = {"simulate": _simulate, "sweep": _sweep, **_cli_study.HANDLERS, **_cli_maps.HANDLERS,
-                **_cli_dem.HANDLERS}
+    handlers = {
+        "simulate": _simulate,
+        "sweep": _sweep,
+        **_cli_study.HANDLERS,
+        **_cli_maps.HANDLERS,
+        **_cli_dem.HANDLERS,
+    }
     flags = {**FLAGS, **_cli_study.FLAGS, **_cli_maps.FLAGS, **_cli_dem.FLAGS}.get(args.command, {})
     try:
         return handlers[args.command](args)
@@ -252,7 +364,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"drft: failed: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
-        print(f"drft: interrupted; {_INTERRUPTED.get(args.command, 'outputs may be missing')}", file=sys.stderr)
+        print(
+            f"drft: interrupted; {_INTERRUPTED.get(args.command, 'outputs may be missing')}", file=sys.stderr
+        )
         return 130
 
 

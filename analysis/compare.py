@@ -21,8 +21,15 @@ from dem_reference._summary import bond_dem_values
 from .tables import run_sweep
 
 __all__ = [
-    "dem_impacts", "drft_cohesion", "drft_counterparts", "divergence", "comparison_figure", "dem_map_frame", "drft_map_like",
-    "map_agreement", "map_comparison_figure",
+    "dem_impacts",
+    "drft_cohesion",
+    "drft_counterparts",
+    "divergence",
+    "comparison_figure",
+    "dem_map_frame",
+    "drft_map_like",
+    "map_agreement",
+    "map_comparison_figure",
 ]
 
 _COLOURS = {"earth": "k", "moon": "g", "bennu": "r"}
@@ -30,8 +37,11 @@ _COLOURS = {"earth": "k", "moon": "g", "bennu": "r"}
 
 def _require_rows(df, parameter: str, what: str) -> None:
     if not isinstance(df, pd.DataFrame) or len(df) == 0:
-        raise drft.ParameterError(parameter, "an empty table" if isinstance(df, pd.DataFrame) else type(df).__name__,
-                                  f"{what} with at least one row")
+        raise drft.ParameterError(
+            parameter,
+            "an empty table" if isinstance(df, pd.DataFrame) else type(df).__name__,
+            f"{what} with at least one row",
+        )
 
 
 def _with_bond_c(df: pd.DataFrame) -> pd.DataFrame:
@@ -61,8 +71,15 @@ def dem_impacts(ref: dict) -> pd.DataFrame:
         t = traj[traj["run_id"] == r["run_id"]]
         outs.append(impact_outcome(t, float(r["radius"]), float(r["g"])))
         a, tu = float(r["radius"]), float(r["t_unit"])
-        scaled.append(pd.DataFrame({"tau": t["t"].to_numpy() / tu, "x_a": (t["x"].to_numpy() - t["x"].iloc[0]) / a,
-                                    "z_a": t["z"].to_numpy() / a}))
+        scaled.append(
+            pd.DataFrame(
+                {
+                    "tau": t["t"].to_numpy() / tu,
+                    "x_a": (t["x"].to_numpy() - t["x"].iloc[0]) / a,
+                    "z_a": t["z"].to_numpy() / a,
+                }
+            )
+        )
     runs["outcome"] = outs
     runs["scaled"] = scaled
     return runs
@@ -96,14 +113,29 @@ def drft_counterparts(dem: pd.DataFrame) -> pd.DataFrame:
     for _, r in dem.iterrows():
         g = float(r["g"])
         c = drft_cohesion(float(r["bond_dem"]), g)
-        tr = drft.simulate(gravity=g, speed=float(r["speed"]), angle_deg=float(r["angle_deg"]),
-                           medium=drft.Medium(cohesion=c), start="contact",
-                           settings=drft.SolverSettings(n_save=801, t_max=max(10.0, float(r["t_end"] / r["t_unit"]))))
+        tr = drft.simulate(
+            gravity=g,
+            speed=float(r["speed"]),
+            angle_deg=float(r["angle_deg"]),
+            medium=drft.Medium(cohesion=c),
+            start="contact",
+            settings=drft.SolverSettings(n_save=801, t_max=max(10.0, float(r["t_end"] / r["t_unit"]))),
+        )
         a, tu = tr.radius, math.sqrt(tr.radius / g)
-        rows.append({"run_id": r["run_id"], "gravity": r["gravity"], "bond_dem": float(r["bond_dem"]),
-                     "bond_c": drft.traction_bond(c, g, a), "location": float(r["location"]), "cohesion": c,
-                     "outcome": tr.outcome, "scaled": pd.DataFrame({"tau": tr.t / tu, "x_a": tr.state[:, 0] / a,
-                                                                    "z_a": tr.state[:, 1] / a})})
+        rows.append(
+            {
+                "run_id": r["run_id"],
+                "gravity": r["gravity"],
+                "bond_dem": float(r["bond_dem"]),
+                "bond_c": drft.traction_bond(c, g, a),
+                "location": float(r["location"]),
+                "cohesion": c,
+                "outcome": tr.outcome,
+                "scaled": pd.DataFrame(
+                    {"tau": tr.t / tu, "x_a": tr.state[:, 0] / a, "z_a": tr.state[:, 1] / a}
+                ),
+            }
+        )
     return pd.DataFrame(rows)
 
 
@@ -127,11 +159,19 @@ def divergence(cases: pd.DataFrame) -> pd.DataFrame:
                 a, b = curves[i], curves[j]
                 end = min(a["tau"].iloc[-1], b["tau"].iloc[-1])
                 tau = np.linspace(0, end, 200)
-                d = np.hypot(np.interp(tau, a["tau"], a["x_a"]) - np.interp(tau, b["tau"], b["x_a"]),
-                             np.interp(tau, a["tau"], a["z_a"]) - np.interp(tau, b["tau"], b["z_a"]))
+                d = np.hypot(
+                    np.interp(tau, a["tau"], a["x_a"]) - np.interp(tau, b["tau"], b["x_a"]),
+                    np.interp(tau, a["tau"], a["z_a"]) - np.interp(tau, b["tau"], b["z_a"]),
+                )
                 worst = max(worst, float(d.max()))
-        out.append({"location": loc, "bond_dem": bond, "gravities": ",".join(grp["gravity"]),
-                    "max_divergence_a": worst})
+        out.append(
+            {
+                "location": loc,
+                "bond_dem": bond,
+                "gravities": ",".join(grp["gravity"]),
+                "max_divergence_a": worst,
+            }
+        )
     return pd.DataFrame(out)
 
 
@@ -153,8 +193,13 @@ def comparison_figure(dem: pd.DataFrame, model: pd.DataFrame, *, axes=None):
         for frame, ls, label in ((dem, "-", "DEM"), (model, "--", "DRFT")):
             for _, r in frame[frame["bond_dem"] == bond].iterrows():
                 s = r["scaled"]
-                ax.plot(s["x_a"], s["z_a"], ls, color=_COLOURS.get(r["gravity"], "0.4"),
-                        label=f"{label} {r['gravity']} ({r['outcome']})")
+                ax.plot(
+                    s["x_a"],
+                    s["z_a"],
+                    ls,
+                    color=_COLOURS.get(r["gravity"], "0.4"),
+                    label=f"{label} {r['gravity']} ({r['outcome']})",
+                )
         ax.axhline(1.0, color="0.7", lw=0.6)
         ax.set_title(f"Bo = {bond:.3g}" if np.isfinite(bond) else "Bo = inf (cohesionless)", fontsize=9)
         ax.set_xlabel("(x - x0) / a")
@@ -184,18 +229,33 @@ def dem_map_frame(ref: dict) -> pd.DataFrame:
         t = by_run[r["run_id"]]
         a, g = float(r["radius"]), float(r["g"])
         c = drft_cohesion(float(bond), g)
-        touch = np.flatnonzero((t["contacts"].to_numpy() > 0) & (t["z"].to_numpy() - a < SURFACE_CONTACT_HEIGHT))
+        touch = np.flatnonzero(
+            (t["contacts"].to_numpy() > 0) & (t["z"].to_numpy() - a < SURFACE_CONTACT_HEIGHT)
+        )
         x = t["x"].to_numpy()
-        rows.append({
-            "g": g, "gravity": r["gravity"], "speed": float(r["speed"]), "froude": float(r["froude"]),
-            "angle_deg": float(r["angle_deg"]), "cohesion": c, "gamma_s": float(r["gamma_s"]),
-            "bond_c": drft.traction_bond(c, g, a), "outcome": impact_outcome(t, a, g), "status": "ok",
-            "t_end": float(r["t_end"]), "max_depth": float(max(0.0, np.max(a - t["z"].to_numpy()))),
-            "x_final": float(x[-1]), "z_final": float(t["z"].iloc[-1]),
-            "runout": float(x[-1] - x[touch[0]]) if len(touch) else float("nan"),
-            "n_steps": int(round(float(r["t_end"]) / float(r["dt"]))),
-            "run_id": r["run_id"], "speed_earth": float(r["speed_earth"]), "bond_dem": float(bond),
-        })
+        rows.append(
+            {
+                "g": g,
+                "gravity": r["gravity"],
+                "speed": float(r["speed"]),
+                "froude": float(r["froude"]),
+                "angle_deg": float(r["angle_deg"]),
+                "cohesion": c,
+                "gamma_s": float(r["gamma_s"]),
+                "bond_c": drft.traction_bond(c, g, a),
+                "outcome": impact_outcome(t, a, g),
+                "status": "ok",
+                "t_end": float(r["t_end"]),
+                "max_depth": float(max(0.0, np.max(a - t["z"].to_numpy()))),
+                "x_final": float(x[-1]),
+                "z_final": float(t["z"].iloc[-1]),
+                "runout": float(x[-1] - x[touch[0]]) if len(touch) else float("nan"),
+                "n_steps": int(round(float(r["t_end"]) / float(r["dt"]))),
+                "run_id": r["run_id"],
+                "speed_earth": float(r["speed_earth"]),
+                "bond_dem": float(bond),
+            }
+        )
     return pd.DataFrame(rows)
 
 
@@ -211,8 +271,15 @@ def drft_map_like(dem_map: pd.DataFrame, **sweep_kw) -> pd.DataFrame:
     _require_rows(dem_map, "dem_map", "a DEM map (`dem_map_frame`)")
     out = []
     for (grav, coh), m in dem_map.groupby(["gravity", "cohesion"], sort=False):
-        out.append(run_sweep([float(m["g"].iloc[0])], [float(coh)], speeds_earth=sorted(m["speed_earth"].unique()),
-                             angles_deg=sorted(m["angle_deg"].unique()), **sweep_kw).assign(gravity=grav))
+        out.append(
+            run_sweep(
+                [float(m["g"].iloc[0])],
+                [float(coh)],
+                speeds_earth=sorted(m["speed_earth"].unique()),
+                angles_deg=sorted(m["angle_deg"].unique()),
+                **sweep_kw,
+            ).assign(gravity=grav)
+        )
     return _with_bond_c(pd.concat(out, ignore_index=True))
 
 
@@ -245,18 +312,32 @@ def map_agreement(dem_map: pd.DataFrame, drft_map: pd.DataFrame) -> pd.DataFrame
     rows = []
     for (grav, _), dg in d.groupby(["gravity", "bo_key"], sort=False):
         j = dg.merge(m[m["gravity"] == grav], on=keys, suffixes=("_dem", "_drft"))
-        rows.append({"comparison": "DEM vs DRFT", "gravity": grav, "bond_c": float(dg["bond_c"].iloc[0]),
-                     "cases": len(j),
-                     "agreement": float((j["outcome_dem"] == j["outcome_drft"]).mean()) if len(j) else np.nan})
+        rows.append(
+            {
+                "comparison": "DEM vs DRFT",
+                "gravity": grav,
+                "bond_c": float(dg["bond_c"].iloc[0]),
+                "cases": len(j),
+                "agreement": float((j["outcome_dem"] == j["outcome_drft"]).mean()) if len(j) else np.nan,
+            }
+        )
     for model, frame in (("DEM", d), ("DRFT", m)):
         for _, fb in frame.groupby("bo_key", sort=False):
             gravs = list(dict.fromkeys(fb["gravity"]))
             for i in range(len(gravs)):
                 for k in range(i + 1, len(gravs)):
                     j = fb[fb["gravity"] == gravs[i]].merge(fb[fb["gravity"] == gravs[k]], on=keys)
-                    rows.append({"comparison": f"collapse {model}", "gravity": f"{gravs[i]} vs {gravs[k]}",
-                                 "bond_c": float(fb["bond_c"].iloc[0]), "cases": len(j),
-                                 "agreement": float((j["outcome_x"] == j["outcome_y"]).mean()) if len(j) else np.nan})
+                    rows.append(
+                        {
+                            "comparison": f"collapse {model}",
+                            "gravity": f"{gravs[i]} vs {gravs[k]}",
+                            "bond_c": float(fb["bond_c"].iloc[0]),
+                            "cases": len(j),
+                            "agreement": float((j["outcome_x"] == j["outcome_y"]).mean())
+                            if len(j)
+                            else np.nan,
+                        }
+                    )
     return pd.DataFrame(rows, columns=["comparison", "gravity", "bond_c", "cases", "agreement"])
 
 
@@ -274,8 +355,10 @@ def map_comparison_figure(dem_map: pd.DataFrame, drft_map: pd.DataFrame, *, axes
 
     _require_rows(dem_map, "dem_map", "a DEM map (`dem_map_frame`)")
     _require_rows(drft_map, "drft_map", "a DRFT map (`drft_map_like`)")
-    both = pd.concat([_with_bond_c(dem_map).assign(model="DEM"), _with_bond_c(drft_map).assign(model="DRFT")],
-                     ignore_index=True)
+    both = pd.concat(
+        [_with_bond_c(dem_map).assign(model="DEM"), _with_bond_c(drft_map).assign(model="DRFT")],
+        ignore_index=True,
+    )
     both = both[both["gravity"].isin(dem_map["gravity"].unique())]
     both["case"] = [f"{m} Bo_c={b:.3g}" for m, b in zip(both["model"], both["bond_c"], strict=True)]
     return behaviour_maps(both, cohesion_column="case", axes=axes)

@@ -20,15 +20,28 @@ from drft import OUTCOMES, ParameterError
 from .figures import OUTCOME_COLOURS
 from .separation import fit_separation
 
-__all__ = ["CELL_KEYS", "CELL_UNITS", "cell_fractions", "cell_colours", "fraction_maps", "dem_separation_fits"]
+__all__ = [
+    "CELL_KEYS",
+    "CELL_UNITS",
+    "cell_fractions",
+    "cell_colours",
+    "fraction_maps",
+    "dem_separation_fits",
+]
 
 #: Columns that name one cell of a map.
 CELL_KEYS = ("gravity", "g", "gamma_s", "speed", "angle_deg")
 
 #: Units of the columns of `cell_fractions`.
 CELL_UNITS = {
-    "gravity": "", "g": "m/s^2", "gamma_s": "J/m^2", "speed": "m/s", "angle_deg": "deg", "froude": "-",
-    "n": "- (impacts in the cell)", **{f"f_{o.replace('-', '_')}": "- (fraction of the cell's impacts)" for o in OUTCOMES},
+    "gravity": "",
+    "g": "m/s^2",
+    "gamma_s": "J/m^2",
+    "speed": "m/s",
+    "angle_deg": "deg",
+    "froude": "-",
+    "n": "- (impacts in the cell)",
+    **{f"f_{o.replace('-', '_')}": "- (fraction of the cell's impacts)" for o in OUTCOMES},
     "outcome": "majority of the resolved impacts (ties: ricochet > roll-out > full-stop)",
 }
 
@@ -105,8 +118,13 @@ def fraction_maps(cells: pd.DataFrame, ax=None):
     gravities = sorted(cells["gravity"].unique(), key=lambda s: order.get(s, 9))
     gammas = sorted(cells["gamma_s"].unique())
     if ax is None:
-        fig, ax = plt.subplots(len(gravities), len(gammas), figsize=(3.2 * len(gammas), 2.6 * len(gravities)),
-                               squeeze=False, constrained_layout=True)
+        fig, ax = plt.subplots(
+            len(gravities),
+            len(gammas),
+            figsize=(3.2 * len(gammas), 2.6 * len(gravities)),
+            squeeze=False,
+            constrained_layout=True,
+        )
     else:
         ax = np.atleast_2d(ax)
         fig = ax.flat[0].figure
@@ -119,11 +137,26 @@ def fraction_maps(cells: pd.DataFrame, ax=None):
             dfr = np.min(np.diff(fr)) if len(fr) > 1 else 1.0
             dth = np.min(np.diff(th)) if len(th) > 1 else 5.0
             for (_, r), colour in zip(sub.iterrows(), cell_colours(sub), strict=True):
-                a.add_patch(Rectangle((r["froude"] - dfr / 2, r["angle_deg"] - dth / 2), dfr, dth,
-                                      facecolor=colour, edgecolor="0.75", linewidth=0.3))
+                a.add_patch(
+                    Rectangle(
+                        (r["froude"] - dfr / 2, r["angle_deg"] - dth / 2),
+                        dfr,
+                        dth,
+                        facecolor=colour,
+                        edgecolor="0.75",
+                        linewidth=0.3,
+                    )
+                )
                 if r["n"] != usual:
-                    a.text(r["froude"], r["angle_deg"], str(int(r["n"])), ha="center", va="center", fontsize=5,
-                           color="0.5")
+                    a.text(
+                        r["froude"],
+                        r["angle_deg"],
+                        str(int(r["n"])),
+                        ha="center",
+                        va="center",
+                        fontsize=5,
+                        color="0.5",
+                    )
             if len(fr):
                 a.set_xlim(fr[0] - dfr / 2, fr[-1] + dfr / 2)
                 a.set_ylim(th[0] - dth / 2, th[-1] + dth / 2)
@@ -134,8 +167,9 @@ def fraction_maps(cells: pd.DataFrame, ax=None):
                 a.set_ylabel("angle [deg]")
     handles = [Patch(facecolor=OUTCOME_COLOURS[o], edgecolor="0.5", label=o) for o in OUTCOMES]
     fig.legend(handles=handles, loc="outside lower center", ncol=len(OUTCOMES), fontsize=7)
-    fig.suptitle(f"DEM behaviour maps, shaded by outcome fraction over {usual} impact location(s) per cell",
-                 fontsize=9)
+    fig.suptitle(
+        f"DEM behaviour maps, shaded by outcome fraction over {usual} impact location(s) per cell", fontsize=9
+    )
     return fig
 
 

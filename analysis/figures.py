@@ -59,21 +59,43 @@ _ORDER = list(OUTCOME_COLOURS)
 _GRAVITY_ORDER = ["earth", "moon", "bennu"]
 
 #: Units of `contour_trajectories`' table.
-CONTOUR_UNITS = {"froude": "-", "angle_deg": "deg", "cohesion_earth": "Pa", "gravity": "", "t_scaled": "sqrt(a/g)",
-                 "x_scaled": "a", "z_scaled": "a", "phi": "rad", "outcome": ""}
+CONTOUR_UNITS = {
+    "froude": "-",
+    "angle_deg": "deg",
+    "cohesion_earth": "Pa",
+    "gravity": "",
+    "t_scaled": "sqrt(a/g)",
+    "x_scaled": "a",
+    "z_scaled": "a",
+    "phi": "rad",
+    "outcome": "",
+}
 #: Units of `trajectory_table`'s table.
-TRAJECTORY_TABLE_UNITS = {"label": "", "g": "m/s^2", "radius": "m", "t_scaled": "sqrt(a/g)", "x_scaled": "a",
-                          "z_scaled": "a", "t": "s", "x": "m", "z": "m", "phi": "rad"}
+TRAJECTORY_TABLE_UNITS = {
+    "label": "",
+    "g": "m/s^2",
+    "radius": "m",
+    "t_scaled": "sqrt(a/g)",
+    "x_scaled": "a",
+    "z_scaled": "a",
+    "t": "s",
+    "x": "m",
+    "z": "m",
+    "phi": "rad",
+}
 #: A trajectory CSV (`drft simulate --out`): SI, the disc centre.
-TRAJECTORY_CSV = Schema("trajectory (drft simulate --out)", (
-    Column("t", unit="s", lo=0.0),
-    Column("x", unit="m"),
-    Column("z", unit="m"),
-    Column("phi", unit="rad"),
-    Column("u", unit="m/s", required=False),
-    Column("w", unit="m/s", required=False),
-    Column("omega", unit="rad/s", required=False),
-))
+TRAJECTORY_CSV = Schema(
+    "trajectory (drft simulate --out)",
+    (
+        Column("t", unit="s", lo=0.0),
+        Column("x", unit="m"),
+        Column("z", unit="m"),
+        Column("phi", unit="rad"),
+        Column("u", unit="m/s", required=False),
+        Column("w", unit="m/s", required=False),
+        Column("omega", unit="rad/s", required=False),
+    ),
+)
 
 
 def _panel_keys(df: pd.DataFrame, column: str) -> list:
@@ -102,18 +124,31 @@ def _map_panel(ax, m: pd.DataFrame) -> None:
     # Cells without a case (a DEM map still being computed) are hatched: blank would read as ricochet.
     ax.patch.set_facecolor("0.85")
     ax.patch.set_hatch("xx")
-    ax.pcolormesh(edges(fr), edges(ang), grid, cmap=cmap, vmin=-0.5, vmax=len(_ORDER) - 0.5,
-                  edgecolors="0.8", linewidth=0.3)
+    ax.pcolormesh(
+        edges(fr),
+        edges(ang),
+        grid,
+        cmap=cmap,
+        vmin=-0.5,
+        vmax=len(_ORDER) - 0.5,
+        edgecolors="0.8",
+        linewidth=0.3,
+    )
 
 
 def _map_table(df, parameter: str, cohesion_column: str) -> pd.DataFrame:
     """A behaviour-map table checked against the sweep schema (the columns a map needs)."""
     names = [c.name for c in SWEEP_SCHEMA.columns]
-    need = [n for n in ("g", "gravity", "speed", "froude", "angle_deg", "outcome", cohesion_column) if n in names]
+    need = [
+        n for n in ("g", "gravity", "speed", "froude", "angle_deg", "outcome", cohesion_column) if n in names
+    ]
     checked = validate_frame(df, SWEEP_SCHEMA.subset(need), parameter=parameter)
     if cohesion_column not in checked.columns:
-        raise drft.ParameterError(parameter, f"no column {cohesion_column!r}",
-                                  f"a map table with the panel column {cohesion_column!r}")
+        raise drft.ParameterError(
+            parameter,
+            f"no column {cohesion_column!r}",
+            f"a map table with the panel column {cohesion_column!r}",
+        )
     return checked
 
 
@@ -145,8 +180,10 @@ def separation_fits(df: pd.DataFrame, *, cohesion_column: str = "gamma_s") -> pd
                 except drft.ParameterError:  # too few boundary points: no line for this map
                     continue
                 rows.append({"gravity": grav, cohesion_column: coh, **f})
-    return pd.DataFrame(rows, columns=["gravity", cohesion_column, "line", "A", "B", "A_err", "B_err", "n_points",
-                                       "rms", "c_g"])
+    return pd.DataFrame(
+        rows,
+        columns=["gravity", cohesion_column, "line", "A", "B", "A_err", "B_err", "n_points", "rms", "c_g"],
+    )
 
 
 def published_lines(df: pd.DataFrame) -> pd.DataFrame:
@@ -160,8 +197,12 @@ def published_lines(df: pd.DataFrame) -> pd.DataFrame:
         drft.ParameterError: an empty table, or a missing column or bad cell.
     """
     df = _map_table(df, "df", "gamma_s")
-    rows = [published_lines_on_grid(float(m["g"].iloc[0]), float(gs), m["speed"].unique(), m["angle_deg"].unique())
-            for (_, gs), m in df.groupby(["gravity", "gamma_s"])]
+    rows = [
+        published_lines_on_grid(
+            float(m["g"].iloc[0]), float(gs), m["speed"].unique(), m["angle_deg"].unique()
+        )
+        for (_, gs), m in df.groupby(["gravity", "gamma_s"])
+    ]
     return pd.DataFrame(rows)
 
 
@@ -197,8 +238,14 @@ def behaviour_maps(
     cols = _panel_keys(df, cohesion_column)
     own = axes is None
     if own:
-        fig, axes = plt.subplots(len(rows), len(cols), figsize=(3.2 * len(cols), 2.8 * len(rows)),
-                                 squeeze=False, sharex=True, sharey=True)
+        fig, axes = plt.subplots(
+            len(rows),
+            len(cols),
+            figsize=(3.2 * len(cols), 2.8 * len(rows)),
+            squeeze=False,
+            sharex=True,
+            sharey=True,
+        )
     else:
         axes = np.atleast_2d(axes)
         fig = axes[0, 0].figure
@@ -217,17 +264,29 @@ def behaviour_maps(
             if published:
                 c = published_coefficients(g, gs)
                 p5 = pi5_of(speeds, g, gs)
-                ax.plot(fr_line, separation_angle(p5, c["A_rc"], c["B_rc"]), "g--", lw=1.5, label="published rc")
-                ax.plot(fr_line, separation_angle(p5, c["A_ro"], c["B_ro"]), "b-", lw=1.5, label="published ro")
+                ax.plot(
+                    fr_line, separation_angle(p5, c["A_rc"], c["B_rc"]), "g--", lw=1.5, label="published rc"
+                )
+                ax.plot(
+                    fr_line, separation_angle(p5, c["A_ro"], c["B_ro"]), "b-", lw=1.5, label="published ro"
+                )
             if fits is not None and len(fits):
                 mine = fits[(fits["gravity"] == grav) & (fits[cohesion_column] == coh)]
                 for _, f in mine.iterrows():
                     style = "g:" if f["line"] == "rc" else "b:"
-                    ax.plot(fr_line, separation_angle(pi5_of(speeds, g, gs), f["A"], f["B"]), style, lw=2,
-                            label=f"fitted {f['line']}")
+                    ax.plot(
+                        fr_line,
+                        separation_angle(pi5_of(speeds, g, gs), f["A"], f["B"]),
+                        style,
+                        lw=2,
+                        label=f"fitted {f['line']}",
+                    )
             ax.set_ylim(m["angle_deg"].min() - 2.5, m["angle_deg"].max() + 2.5)
-            ax.set_title(f"{grav}, {cohesion_column} = " + (f"{coh:.3g}" if isinstance(coh, (int, float)) else str(coh)),
-                         fontsize=9)
+            ax.set_title(
+                f"{grav}, {cohesion_column} = "
+                + (f"{coh:.3g}" if isinstance(coh, (int, float)) else str(coh)),
+                fontsize=9,
+            )
             if i == len(rows) - 1:
                 ax.set_xlabel("Froude number Fr")
             if j == 0:
@@ -249,8 +308,21 @@ def _disc(ax, x, z, phi, r, colour, ls):
 def _scaled(label: str, t, x, z, phi, radius: float, g: float, **extra) -> pd.DataFrame:
     tu = math.sqrt(radius / g)
     x, z = np.asarray(x, dtype=float), np.asarray(z, dtype=float)
-    return pd.DataFrame({"label": label, "g": g, "radius": radius, "t_scaled": np.asarray(t, dtype=float) / tu,
-                         "x_scaled": x / radius, "z_scaled": z / radius, "t": t, "x": x, "z": z, "phi": phi, **extra})
+    return pd.DataFrame(
+        {
+            "label": label,
+            "g": g,
+            "radius": radius,
+            "t_scaled": np.asarray(t, dtype=float) / tu,
+            "x_scaled": x / radius,
+            "z_scaled": z / radius,
+            "t": t,
+            "x": x,
+            "z": z,
+            "phi": phi,
+            **extra,
+        }
+    )
 
 
 def trajectory_table(trajectories: Sequence[drft.Trajectory], labels: Sequence[str]) -> pd.DataFrame:
@@ -264,9 +336,13 @@ def trajectory_table(trajectories: Sequence[drft.Trajectory], labels: Sequence[s
         Rows (label, g, radius, t_scaled, x_scaled, z_scaled, t, x, z, phi), trajectory
         after trajectory.
     """
-    frames = [_scaled(lab, tr.t, tr.state[:, 0], tr.state[:, 1], tr.state[:, 2], tr.radius, tr.g)
-              for tr, lab in zip(trajectories, labels, strict=True)]
-    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=list(TRAJECTORY_TABLE_UNITS))
+    frames = [
+        _scaled(lab, tr.t, tr.state[:, 0], tr.state[:, 1], tr.state[:, 2], tr.radius, tr.g)
+        for tr, lab in zip(trajectories, labels, strict=True)
+    ]
+    return (
+        pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=list(TRAJECTORY_TABLE_UNITS))
+    )
 
 
 def read_trajectory_csv(path, *, g: float, radius: float, parameter: str = "csv") -> pd.DataFrame:
@@ -284,12 +360,14 @@ def read_trajectory_csv(path, *, g: float, radius: float, parameter: str = "csv"
     g = drft.resolve_gravity(g)
     radius = drft._errors.check_positive("radius", radius, "m")
     df = read_table(path, TRAJECTORY_CSV, parameter=parameter)
-    return _scaled(Path(path).name, df["t"].to_numpy(), df["x"], df["z"], df["phi"].to_numpy(), radius, g,
-                   ls="--")
+    return _scaled(
+        Path(path).name, df["t"].to_numpy(), df["x"], df["z"], df["phi"].to_numpy(), radius, g, ls="--"
+    )
 
 
-def trajectory_panel(table: pd.DataFrame, *, si: bool = False, outline_every: float = 2.0, title: str | None = None,
-                     ax=None):
+def trajectory_panel(
+    table: pd.DataFrame, *, si: bool = False, outline_every: float = 2.0, title: str | None = None, ax=None
+):
     """Draw trajectories on one axes: centre paths, disc outlines with an orientation mark.
 
     Arguments:
@@ -360,7 +438,9 @@ def contour_trajectories(
             unknown gravity, no cohesions or no gravities.
     """
     gs = [drft.resolve_gravity(name) for name in gravities]
-    cohesions = [check_range("cohesion_earth", c, 0.0, math.inf, hi_open=True, unit="Pa") for c in cohesions_earth]
+    cohesions = [
+        check_range("cohesion_earth", c, 0.0, math.inf, hi_open=True, unit="Pa") for c in cohesions_earth
+    ]
     angle_deg = check_range("angle_deg", angle_deg, 0.0, 90.0, lo_open=True, unit="deg")
     speeds = [drft.speed_from_froude(froude, g) for g in gs]  # checks froude
     if not gs or not cohesions:
@@ -368,13 +448,29 @@ def contour_trajectories(
     rows = []
     for c_e in cohesions:
         for name, g, v in zip(gravities, gs, speeds, strict=True):
-            tr = drft.simulate(gravity=g, speed=v, angle_deg=angle_deg,
-                               medium=drft.Medium(cohesion=c_e * g / drft.EARTH_GRAVITY), settings=settings)
+            tr = drft.simulate(
+                gravity=g,
+                speed=v,
+                angle_deg=angle_deg,
+                medium=drft.Medium(cohesion=c_e * g / drft.EARTH_GRAVITY),
+                settings=settings,
+            )
             a = tr.radius
-            rows.append(pd.DataFrame({"froude": float(froude), "angle_deg": angle_deg, "cohesion_earth": c_e,
-                                      "gravity": name if isinstance(name, str) else drft.gravity_name(g),
-                                      "t_scaled": tr.t / math.sqrt(a / g), "x_scaled": tr.state[:, 0] / a,
-                                      "z_scaled": tr.state[:, 1] / a, "phi": tr.state[:, 2], "outcome": tr.outcome}))
+            rows.append(
+                pd.DataFrame(
+                    {
+                        "froude": float(froude),
+                        "angle_deg": angle_deg,
+                        "cohesion_earth": c_e,
+                        "gravity": name if isinstance(name, str) else drft.gravity_name(g),
+                        "t_scaled": tr.t / math.sqrt(a / g),
+                        "x_scaled": tr.state[:, 0] / a,
+                        "z_scaled": tr.state[:, 1] / a,
+                        "phi": tr.state[:, 2],
+                        "outcome": tr.outcome,
+                    }
+                )
+            )
     return pd.concat(rows, ignore_index=True)
 
 
@@ -409,8 +505,11 @@ def trajectory_contours(table: pd.DataFrame, *, outline_every: int = 40, axes=No
                 _disc(ax, xs[k], zs[k], float(phi[k]), 1.0, colour, ls)
         ax.axhline(0.0, color="0.5", lw=0.8)
         ax.set_aspect("equal", adjustable="datalim")
-        ax.set_title(f"Fr = {sub['froude'].iloc[0]:g}, {sub['angle_deg'].iloc[0]:g} deg, c = {c_e:g} Pa on Earth "
-                     "(Bond-scaled)", fontsize=9)
+        ax.set_title(
+            f"Fr = {sub['froude'].iloc[0]:g}, {sub['angle_deg'].iloc[0]:g} deg, c = {c_e:g} Pa on Earth "
+            "(Bond-scaled)",
+            fontsize=9,
+        )
         ax.set_xlabel("x / a")
         ax.set_ylabel("z / a")
         ax.legend(fontsize=8)
@@ -418,8 +517,11 @@ def trajectory_contours(table: pd.DataFrame, *, outline_every: int = 40, axes=No
     return fig
 
 
-def depth_runout_sweep(gravities: Sequence[str | float] = ("earth",),
-                       cohesions: Sequence[float] = CONTOUR_COHESIONS_EARTH, **sweep_kw) -> pd.DataFrame:
+def depth_runout_sweep(
+    gravities: Sequence[str | float] = ("earth",),
+    cohesions: Sequence[float] = CONTOUR_COHESIONS_EARTH,
+    **sweep_kw,
+) -> pd.DataFrame:
     """The sweep behind `depth_runout_maps`: the paper's grid run to the end (depth and run-out are final values).
 
     Arguments:
@@ -443,7 +545,9 @@ def depth_runout_maps(df: pd.DataFrame, *, axes=None):
         The figure.
     """
     if len(df) == 0:
-        raise drft.ParameterError("df", "an empty table", "sweep rows with froude, angle_deg, max_depth, runout")
+        raise drft.ParameterError(
+            "df", "an empty table", "sweep rows with froude, angle_deg, max_depth, runout"
+        )
     a = drft.IMPACTOR_RADIUS
     keys = list(dict.fromkeys(zip(df["gravity"], df["cohesion"], strict=True)))
     if axes is None:
@@ -456,7 +560,9 @@ def depth_runout_maps(df: pd.DataFrame, *, axes=None):
         fr = np.sort(m["froude"].unique())
         ang = np.sort(m["angle_deg"].unique())
         for j, (col, label) in enumerate((("max_depth", "max depth / a"), ("runout", "run-out / a"))):
-            piv = m.pivot_table(index="angle_deg", columns="froude", values=col).reindex(index=ang, columns=fr)
+            piv = m.pivot_table(index="angle_deg", columns="froude", values=col).reindex(
+                index=ang, columns=fr
+            )
             cs = axes[i, j].contourf(fr, ang, piv.to_numpy() / a, levels=12, cmap="viridis")
             fig.colorbar(cs, ax=axes[i, j], label=label)
             axes[i, j].set_title(f"{grav}, c = {coh:.3g} Pa: {label}", fontsize=9)
@@ -492,12 +598,23 @@ def plate_fits(fits: dict, *, axes=None):
         f = fits[label]
         per = f["runs"].assign(series=label, rho_v2=f["rho_c"] * f["runs"]["speed"] ** 2)
         tables.append(per)
-        ax.errorbar(per["rho_v2"], per["stress_x"], yerr=per["stress_x_err"], fmt="o", ms=4, capsize=2,
-                    label="DEM plate runs")
+        ax.errorbar(
+            per["rho_v2"],
+            per["stress_x"],
+            yerr=per["stress_x_err"],
+            fmt="o",
+            ms=4,
+            capsize=2,
+            label="DEM plate runs",
+        )
         q = np.linspace(0.0, float(per["rho_v2"].max()) * 1.05, 50)
         lam = f["lambda"] if np.isfinite(f["lambda"]) else 0.0
-        ax.plot(q, f["alpha_x"] * float(per["depth"].mean()) + lam * q, "k-",
-                label=f"alpha_x = {f['alpha_x'] / 1e6:.3g} N/cm^3, lambda = {lam:.3g}")
+        ax.plot(
+            q,
+            f["alpha_x"] * float(per["depth"].mean()) + lam * q,
+            "k-",
+            label=f"alpha_x = {f['alpha_x'] / 1e6:.3g} N/cm^3, lambda = {lam:.3g}",
+        )
         ax.set_title(label, fontsize=9)
         ax.set_xlabel("rho_c v^2 [Pa]")
         ax.set_ylabel("F / A [Pa]")

@@ -20,50 +20,64 @@ from ._io import Column, Schema, validate_frame
 __all__ = ["PAPER_ALPHA_LAMBDA", "PLATE_RUNS", "PLATE_RECORDS", "steady_mean", "fit_plate", "tensile_table"]
 
 #: One row per plate run (`dem_reference/data/plate_runs.csv`); `fit_plate` needs run_id, speed, height.
-PLATE_RUNS = Schema("plate runs", (
-    Column("run_id", "text"),
-    Column("speed", unit="m/s", lo=0.0, lo_open=True),
-    Column("height", unit="m", lo=0.0, lo_open=True),
-    Column("bed_id", "text", required=False),
-    Column("gravity", "text", required=False),
-    Column("g", unit="m/s^2", lo=0.0, lo_open=True, required=False),
-    Column("gamma_s", unit="J/m^2", lo=0.0, required=False),
-    Column("top_depth", unit="m", lo=0.0, required=False),
-    Column("distance", unit="m", lo=0.0, lo_open=True, required=False),
-    Column("dt", unit="s", lo=0.0, lo_open=True, required=False),
-    Column("rows", "integer", lo=0.0, required=False),
-    Column("wall_s", unit="s", lo=0.0, required=False),
-), key="run_id", unique=("run_id",))
+PLATE_RUNS = Schema(
+    "plate runs",
+    (
+        Column("run_id", "text"),
+        Column("speed", unit="m/s", lo=0.0, lo_open=True),
+        Column("height", unit="m", lo=0.0, lo_open=True),
+        Column("bed_id", "text", required=False),
+        Column("gravity", "text", required=False),
+        Column("g", unit="m/s^2", lo=0.0, lo_open=True, required=False),
+        Column("gamma_s", unit="J/m^2", lo=0.0, required=False),
+        Column("top_depth", unit="m", lo=0.0, required=False),
+        Column("distance", unit="m", lo=0.0, lo_open=True, required=False),
+        Column("dt", unit="s", lo=0.0, lo_open=True, required=False),
+        Column("rows", "integer", lo=0.0, required=False),
+        Column("wall_s", unit="s", lo=0.0, required=False),
+    ),
+    key="run_id",
+    unique=("run_id",),
+)
 
 #: Force records of plate runs (`dem_reference/data/plate_records.csv`); forces per metre out of plane.
-PLATE_RECORDS = Schema("plate records", (
-    Column("run_id", "text"),
-    Column("depth_centroid", unit="m", lo=0.0, lo_open=True),
-    Column("fx", unit="N/m"),
-    Column("fz", unit="N/m"),
-    Column("t", unit="s", lo=0.0, required=False),
-    Column("displacement", unit="m", required=False),
-    Column("depth_top", unit="m", required=False),
-    Column("depth_bottom", unit="m", required=False),
-), key="run_id")
+PLATE_RECORDS = Schema(
+    "plate records",
+    (
+        Column("run_id", "text"),
+        Column("depth_centroid", unit="m", lo=0.0, lo_open=True),
+        Column("fx", unit="N/m"),
+        Column("fz", unit="N/m"),
+        Column("t", unit="s", lo=0.0, required=False),
+        Column("displacement", unit="m", required=False),
+        Column("depth_top", unit="m", required=False),
+        Column("depth_bottom", unit="m", required=False),
+    ),
+    key="run_id",
+)
 
 #: Paper Table alpha_lambda (alpha in N/cm^3 as printed).
 PAPER_ALPHA_LAMBDA = pd.DataFrame(
-    [("earth", 0.0, 1.12, -4.75e-2, 0.92), ("earth", 1.0, 1.10, -3.09e-2, 0.96),
-     ("bennu", 0.0, 1.70e-5, -3.23e-4, 0.71), ("bennu", 0.2, 9.20e-5, -2.30e-2, 0.73)],
+    [
+        ("earth", 0.0, 1.12, -4.75e-2, 0.92),
+        ("earth", 1.0, 1.10, -3.09e-2, 0.96),
+        ("bennu", 0.0, 1.70e-5, -3.23e-4, 0.71),
+        ("bennu", 0.2, 9.20e-5, -2.30e-2, 0.73),
+    ],
     columns=["gravity", "gamma_s", "alpha_x_N_cm3", "alpha_z_N_cm3", "lambda"],
 )
 
 
-def steady_mean(values: np.ndarray, skip: float = 0.3, blocks: int = 8, *,
-                name: str = "record length") -> tuple[float, float]:
+def steady_mean(
+    values: np.ndarray, skip: float = 0.3, blocks: int = 8, *, name: str = "record length"
+) -> tuple[float, float]:
     """Mean of a record after its first `skip` fraction, and its block-averaged standard error.
 
     Raises:
         drft.ParameterError: (named `name`) fewer than `blocks` samples after the transient.
     """
     v = np.asarray(values, dtype=float)
-    v = v[int(len(v) * skip):]
+    v = v[int(len(v) * skip) :]
     if len(v) < blocks:
         raise drft.ParameterError(name, len(v), f">= {blocks} samples after the transient")
     means = np.array([b.mean() for b in np.array_split(v, blocks)])
@@ -81,8 +95,14 @@ def _through_origin(x: np.ndarray, y: np.ndarray, yerr: np.ndarray) -> tuple[flo
     return slope, err
 
 
-def fit_plate(runs: pd.DataFrame, records: pd.DataFrame, *, rho_c: float, qs_speed: float | None = None,
-              skip: float = 0.3) -> dict:
+def fit_plate(
+    runs: pd.DataFrame,
+    records: pd.DataFrame,
+    *,
+    rho_c: float,
+    qs_speed: float | None = None,
+    skip: float = 0.3,
+) -> dict:
     """alpha_x, alpha_z [N/m^3], lambda [-] and zeta (li2013) from one series of plate runs.
 
     Arguments:
@@ -117,16 +137,31 @@ def fit_plate(runs: pd.DataFrame, records: pd.DataFrame, *, rho_c: float, qs_spe
     for _, r in runs.iterrows():
         rec = by_run.get(r["run_id"])
         if rec is None:
-            raise drft.ParameterError("records", f"no rows for run_id {r['run_id']!r}", "records for every run in runs")
+            raise drft.ParameterError(
+                "records", f"no rows for run_id {r['run_id']!r}", "records for every run in runs"
+            )
         name = f"records of run_id {r['run_id']!r}"
         sx, ex = steady_mean(-rec["fx"].to_numpy() / r["height"], skip, name=name)
         sz, ez = steady_mean(rec["fz"].to_numpy() / r["height"], skip, name=name)
-        rows.append({"run_id": r["run_id"], "speed": float(r["speed"]), "depth": float(rec["depth_centroid"].iloc[0]),
-                     "stress_x": sx, "stress_x_err": ex, "stress_z": sz, "stress_z_err": ez})
+        rows.append(
+            {
+                "run_id": r["run_id"],
+                "speed": float(r["speed"]),
+                "depth": float(rec["depth_centroid"].iloc[0]),
+                "stress_x": sx,
+                "stress_x_err": ex,
+                "stress_z": sz,
+                "stress_z_err": ez,
+            }
+        )
     per = pd.DataFrame(rows)
     q = per[per["speed"] <= qs]
-    ax, ax_err = _through_origin(q["depth"].to_numpy(), q["stress_x"].to_numpy(), q["stress_x_err"].to_numpy())
-    az, az_err = _through_origin(q["depth"].to_numpy(), q["stress_z"].to_numpy(), q["stress_z_err"].to_numpy())
+    ax, ax_err = _through_origin(
+        q["depth"].to_numpy(), q["stress_x"].to_numpy(), q["stress_x_err"].to_numpy()
+    )
+    az, az_err = _through_origin(
+        q["depth"].to_numpy(), q["stress_z"].to_numpy(), q["stress_z_err"].to_numpy()
+    )
     fast = per[per["speed"] > qs]
     lam, lam_err = float("nan"), float("nan")
     if len(fast):
@@ -134,9 +169,18 @@ def fit_plate(runs: pd.DataFrame, records: pd.DataFrame, *, rho_c: float, qs_spe
         err = np.hypot(fast["stress_x_err"].to_numpy(), ax_err * fast["depth"].to_numpy())
         lam, lam_err = _through_origin(rho_c * fast["speed"].to_numpy() ** 2, excess, err)
     per["lambda_run"] = (per["stress_x"] - ax * per["depth"]) / (rho_c * per["speed"] ** 2)
-    return {"alpha_x": ax, "alpha_x_err": ax_err, "alpha_z": az, "alpha_z_err": az_err, "lambda": lam,
-            "lambda_err": lam_err, "zeta_li2013": ax / drft.li2013_plate_drag_generic(), "rho_c": rho_c,
-            "qs_speed": float(qs), "runs": per}
+    return {
+        "alpha_x": ax,
+        "alpha_x_err": ax_err,
+        "alpha_z": az,
+        "alpha_z_err": az_err,
+        "lambda": lam,
+        "lambda_err": lam_err,
+        "zeta_li2013": ax / drft.li2013_plate_drag_generic(),
+        "rho_c": rho_c,
+        "qs_speed": float(qs),
+        "runs": per,
+    }
 
 
 def tensile_table(tensile_runs: pd.DataFrame) -> pd.DataFrame:
@@ -150,9 +194,19 @@ def tensile_table(tensile_runs: pd.DataFrame) -> pd.DataFrame:
     rows = []
     for _, r in tensile_runs.iterrows():
         gs = float(r["gamma_s"])
-        sep = (abs(float(r["final_force"])) <= 0.05 * abs(float(r["initial_force"]))
-               if "final_force" in r and "initial_force" in r else np.nan)
-        rows.append({"gravity": r["gravity"], "gamma_s": gs, "sigma_dem": float(r["peak_stress"]), "separated": sep,
-                     "sigma_paper_fit": drft.tensile_strength_fit(gs),
-                     "sigma_paper_listed": listed.get(gs, np.nan)})
+        sep = (
+            abs(float(r["final_force"])) <= 0.05 * abs(float(r["initial_force"]))
+            if "final_force" in r and "initial_force" in r
+            else np.nan
+        )
+        rows.append(
+            {
+                "gravity": r["gravity"],
+                "gamma_s": gs,
+                "sigma_dem": float(r["peak_stress"]),
+                "separated": sep,
+                "sigma_paper_fit": drft.tensile_strength_fit(gs),
+                "sigma_paper_listed": listed.get(gs, np.nan),
+            }
+        )
     return pd.DataFrame(rows)

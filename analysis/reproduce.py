@@ -27,12 +27,22 @@ import drft
 from ._io import check_output_path, save_figure, write_csv, write_json, write_text
 from .tables import SWEEP_UNITS, run_sweep
 
-__all__ = ["Study", "critical_angles", "compute_study", "judge_study", "render_report", "reproduce",
-           "JOINT_FIT_TOLERANCE", "GOOD_FIT_RMS", "COLLAPSE_TOLERANCE"]
+__all__ = [
+    "Study",
+    "critical_angles",
+    "compute_study",
+    "judge_study",
+    "render_report",
+    "reproduce",
+    "JOINT_FIT_TOLERANCE",
+    "GOOD_FIT_RMS",
+    "COLLAPSE_TOLERANCE",
+]
 
 
-def critical_angles(df: pd.DataFrame, *, by: tuple[str, ...] = ("gravity", "gamma_s"),
-                    per_speed: bool = False) -> pd.DataFrame:
+def critical_angles(
+    df: pd.DataFrame, *, by: tuple[str, ...] = ("gravity", "gamma_s"), per_speed: bool = False
+) -> pd.DataFrame:
     """Per map (rows grouped `by`; and per Froude number if `per_speed`): the lowest angle
     [deg] from which every case up to the top angle is a full-stop; NaN if the top angle is not."""
     keys = list(by) + (["froude"] if per_speed else [])
@@ -72,8 +82,16 @@ COLLAPSE_TOLERANCE = 1e-3
 PAPER_CRITICAL_ANGLE = 50.0
 CRITICAL_ANGLE_TOLERANCE = 5.0
 
-_PLATE_UNITS = {"speed": "m/s", "depth": "m", "stress_x": "Pa", "stress_x_err": "Pa", "stress_z": "Pa",
-                "stress_z_err": "Pa", "rho_v2": "Pa", "lambda_run": "-"}
+_PLATE_UNITS = {
+    "speed": "m/s",
+    "depth": "m",
+    "stress_x": "Pa",
+    "stress_x_err": "Pa",
+    "stress_z": "Pa",
+    "stress_z_err": "Pa",
+    "rho_v2": "Pa",
+    "lambda_run": "-",
+}
 
 
 @dataclass
@@ -119,8 +137,9 @@ def _bond_text(frame: pd.DataFrame, column: str) -> pd.DataFrame:
     return frame.assign(**{column: [f"{b:.4g}" for b in frame[column]]})
 
 
-def compute_study(*, quick: bool = False, data_dir: Path | None = None,
-                  log: Callable[[str], None] = print) -> Study:
+def compute_study(
+    *, quick: bool = False, data_dir: Path | None = None, log: Callable[[str], None] = print
+) -> Study:
     """Run the study's simulations, sweeps and fits; judge and draw nothing.
 
     `quick`: behaviour maps at Earth and Bennu with gamma_s 0 and 0.2 only, no
@@ -149,8 +168,11 @@ def compute_study(*, quick: bool = False, data_dir: Path | None = None,
     if len(d):
         log("DEM against DRFT")
         m = compare.drft_counterparts(d)
-        div = compare.divergence(d).merge(compare.divergence(m).drop(columns="gravities"), on=["location", "bond_dem"],
-                                          suffixes=("_dem", "_drft"))
+        div = compare.divergence(d).merge(
+            compare.divergence(m).drop(columns="gravities"),
+            on=["location", "bond_dem"],
+            suffixes=("_dem", "_drft"),
+        )
         if not quick:
             cal = _calibrate(d, ref["impact_trajectories"], log)
 
@@ -162,30 +184,78 @@ def compute_study(*, quick: bool = False, data_dir: Path | None = None,
         agree = compare.map_agreement(dmap, mmap)
         mcrit = critical_angles(_bond_text(dmap, "bond_c"), by=("gravity", "bond_c"), per_speed=True).merge(
             critical_angles(_bond_text(mmap, "bond_c"), by=("gravity", "bond_c"), per_speed=True),
-            on=["gravity", "bond_c", "froude"], suffixes=("_dem", "_drft"))
+            on=["gravity", "bond_c", "froude"],
+            suffixes=("_dem", "_drft"),
+        )
 
     pr, rec, beds = ref["plate_runs"], ref["plate_records"], ref["beds"]
     rows, plate_fits = [], {}
-    for (grav, gs), runs in (pr.groupby(["gravity", "gamma_s"]) if len(pr) else []):
+    for (grav, gs), runs in pr.groupby(["gravity", "gamma_s"]) if len(pr) else []:
         bed = beds[beds["bed_id"] == runs["bed_id"].iloc[0]] if len(beds) else beds
         packing = float(bed["packing_fraction"].iloc[0]) if len(bed) else drft.PACKING_FRACTION
         f = fitting.fit_plate(runs, rec, rho_c=packing * drft.GRAIN_DENSITY)
         plate_fits[f"{grav}, gamma_s = {gs:g} J/m^2"] = f
-        rows.append({"gravity": grav, "gamma_s": gs, "alpha_x_N_cm3": f["alpha_x"] / 1e6,
-                     "alpha_x_err": f["alpha_x_err"] / 1e6, "alpha_z_N_cm3": f["alpha_z"] / 1e6,
-                     "alpha_z_err": f["alpha_z_err"] / 1e6, "lambda": f["lambda"], "lambda_err": f["lambda_err"],
-                     "zeta_li2013_N_m3": f["zeta_li2013"], "runs": len(runs)})
-    paper = fitting.PAPER_ALPHA_LAMBDA.rename(columns={"alpha_x_N_cm3": "paper_alpha_x", "alpha_z_N_cm3": "paper_alpha_z",
-                                                       "lambda": "paper_lambda"})
-    ours = pd.DataFrame(rows, columns=["gravity", "gamma_s", "alpha_x_N_cm3", "alpha_x_err", "alpha_z_N_cm3",
-                                       "alpha_z_err", "lambda", "lambda_err", "zeta_li2013_N_m3", "runs"])
-    tt = fitting.tensile_table(ref["tensile_runs"]) if len(ref["tensile_runs"]) else pd.DataFrame(
-        columns=["gravity", "gamma_s", "sigma_dem", "sigma_paper_fit", "sigma_paper_listed"])
-    return Study(quick=quick, scaling=rep, contours=contours, maps=maps, fits=fits, lines=lines, critical=crit,
-                 ref=ref, dem=d, drft=m, divergence=div, dem_map=dmap, drft_map=mmap, agreement=agree,
-                 map_critical=mcrit, plate_fits=plate_fits,
-                 alpha_lambda=paper.merge(ours, on=["gravity", "gamma_s"], how="left"), tensile=tt, calibration=cal,
-                 wall_s=time.time() - t0)
+        rows.append(
+            {
+                "gravity": grav,
+                "gamma_s": gs,
+                "alpha_x_N_cm3": f["alpha_x"] / 1e6,
+                "alpha_x_err": f["alpha_x_err"] / 1e6,
+                "alpha_z_N_cm3": f["alpha_z"] / 1e6,
+                "alpha_z_err": f["alpha_z_err"] / 1e6,
+                "lambda": f["lambda"],
+                "lambda_err": f["lambda_err"],
+                "zeta_li2013_N_m3": f["zeta_li2013"],
+                "runs": len(runs),
+            }
+        )
+    paper = fitting.PAPER_ALPHA_LAMBDA.rename(
+        columns={"alpha_x_N_cm3": "paper_alpha_x", "alpha_z_N_cm3": "paper_alpha_z", "lambda": "paper_lambda"}
+    )
+    ours = pd.DataFrame(
+        rows,
+        columns=[
+            "gravity",
+            "gamma_s",
+            "alpha_x_N_cm3",
+            "alpha_x_err",
+            "alpha_z_N_cm3",
+            "alpha_z_err",
+            "lambda",
+            "lambda_err",
+            "zeta_li2013_N_m3",
+            "runs",
+        ],
+    )
+    tt = (
+        fitting.tensile_table(ref["tensile_runs"])
+        if len(ref["tensile_runs"])
+        else pd.DataFrame(
+            columns=["gravity", "gamma_s", "sigma_dem", "sigma_paper_fit", "sigma_paper_listed"]
+        )
+    )
+    return Study(
+        quick=quick,
+        scaling=rep,
+        contours=contours,
+        maps=maps,
+        fits=fits,
+        lines=lines,
+        critical=crit,
+        ref=ref,
+        dem=d,
+        drft=m,
+        divergence=div,
+        dem_map=dmap,
+        drft_map=mmap,
+        agreement=agree,
+        map_critical=mcrit,
+        plate_fits=plate_fits,
+        alpha_lambda=paper.merge(ours, on=["gravity", "gamma_s"], how="left"),
+        tensile=tt,
+        calibration=cal,
+        wall_s=time.time() - t0,
+    )
 
 
 def _calibrate(d: pd.DataFrame, traj: pd.DataFrame, log) -> pd.DataFrame:
@@ -199,24 +269,47 @@ def _calibrate(d: pd.DataFrame, traj: pd.DataFrame, log) -> pd.DataFrame:
         targets = []
         for _, r in grp.iterrows():
             t = traj[traj["run_id"] == r["run_id"]]
-            targets.append((r["gravity"], float(r["g"]),
-                            TargetTrajectory.from_table(t["t"].to_numpy(), t["x"].to_numpy(), t["z"].to_numpy(),
-                                                        t["u"].to_numpy(), t["w"].to_numpy(),
-                                                        radius=float(r["radius"]), g=float(r["g"]))))
+            targets.append(
+                (
+                    r["gravity"],
+                    float(r["g"]),
+                    TargetTrajectory.from_table(
+                        t["t"].to_numpy(),
+                        t["x"].to_numpy(),
+                        t["z"].to_numpy(),
+                        t["u"].to_numpy(),
+                        t["w"].to_numpy(),
+                        radius=float(r["radius"]),
+                        g=float(r["g"]),
+                    ),
+                )
+            )
         cohesionless = math.isinf(bond)
-        c = 0.0 if cohesionless else drft.tensile_strength_fit(drft.gamma_s_from_bond(bond, drft.GRAVITY["bennu"]))
+        c = (
+            0.0
+            if cohesionless
+            else drft.tensile_strength_fit(drft.gamma_s_from_bond(bond, drft.GRAVITY["bennu"]))
+        )
         # Start from the default medium with the Bennu-scale cohesion; a cohesionless bed keeps c = 0.
         k0 = drft.coefficients(drft.Impactor(), drft.Medium(cohesion=c), drft.GRAVITY["bennu"])
         fixed = ("k_coh",) if cohesionless else ()
         for name, g, tg in targets:
             log(f"  calibrating Bo {bond:.3g} {name}")
             f = calibrate([tg], k0, fixed=fixed, max_iterations=60, tol=1e-4)
-            rows.append({"bond_dem": bond, "fit": name, **f, **to_si(f["k_alpha"], f["k_lam"], f["k_coh"], g=g)})
+            rows.append(
+                {"bond_dem": bond, "fit": name, **f, **to_si(f["k_alpha"], f["k_lam"], f["k_coh"], g=g)}
+            )
         if len(targets) > 1:
             log(f"  calibrating Bo {bond:.3g} jointly")
             f = calibrate([tg for _, _, tg in targets], k0, fixed=fixed, max_iterations=60, tol=1e-4)
-            rows.append({"bond_dem": bond, "fit": "joint", **f,
-                         **to_si(f["k_alpha"], f["k_lam"], f["k_coh"], g=drft.EARTH_GRAVITY)})
+            rows.append(
+                {
+                    "bond_dem": bond,
+                    "fit": "joint",
+                    **f,
+                    **to_si(f["k_alpha"], f["k_lam"], f["k_coh"], g=drft.EARTH_GRAVITY),
+                }
+            )
     return pd.DataFrame(rows)
 
 
@@ -227,7 +320,7 @@ def calibration_verdicts(cal: pd.DataFrame) -> pd.DataFrame:
     separate fits, provided each separate fit is within `GOOD_FIT_RMS` [a].
     """
     out = []
-    for bond, grp in (cal.groupby("bond_dem") if len(cal) else []):
+    for bond, grp in cal.groupby("bond_dem") if len(cal) else []:
         joint = grp[grp["fit"] == "joint"]
         if joint.empty:
             continue
@@ -241,11 +334,29 @@ def calibration_verdicts(cal: pd.DataFrame) -> pd.DataFrame:
             verdict = "one Bond-scaled set fits all gravities"
         else:
             verdict = "each gravity needs its own set"
-        out.append({"bond_dem": bond, "gravities": ",".join(grp.loc[grp["fit"] != "joint", "fit"]),
-                    "rms_worst_single_a": float(per.max()), "rms_separate_a": separate, "rms_joint_a": rms,
-                    "ratio": ratio, "verdict": verdict})
-    return pd.DataFrame(out, columns=["bond_dem", "gravities", "rms_worst_single_a", "rms_separate_a", "rms_joint_a",
-                                      "ratio", "verdict"])
+        out.append(
+            {
+                "bond_dem": bond,
+                "gravities": ",".join(grp.loc[grp["fit"] != "joint", "fit"]),
+                "rms_worst_single_a": float(per.max()),
+                "rms_separate_a": separate,
+                "rms_joint_a": rms,
+                "ratio": ratio,
+                "verdict": verdict,
+            }
+        )
+    return pd.DataFrame(
+        out,
+        columns=[
+            "bond_dem",
+            "gravities",
+            "rms_worst_single_a",
+            "rms_separate_a",
+            "rms_joint_a",
+            "ratio",
+            "verdict",
+        ],
+    )
 
 
 def judge_study(study: Study) -> pd.DataFrame:
@@ -257,39 +368,74 @@ def judge_study(study: Study) -> pd.DataFrame:
     rows = []
 
     def claim(name: str, paper: str, measured: str, ok: bool | None) -> None:
-        rows.append({"claim": name, "paper": paper, "measured": measured,
-                     "verdict": "not measured" if ok is None else "agrees" if ok else "disagrees"})
+        rows.append(
+            {
+                "claim": name,
+                "paper": paper,
+                "measured": measured,
+                "verdict": "not measured" if ok is None else "agrees" if ok else "disagrees",
+            }
+        )
 
     rep = study.scaling
-    claim("DRFT collapses under Froude and Bond scaling", "the scaled equations coincide",
-          f"symbolic residual {rep['symbolic_residual']}, numerical max deviation {rep['max_deviation']:.2e} a",
-          rep["symbolic_residual"] == "0" and rep["max_deviation"] < COLLAPSE_TOLERANCE)
+    claim(
+        "DRFT collapses under Froude and Bond scaling",
+        "the scaled equations coincide",
+        f"symbolic residual {rep['symbolic_residual']}, numerical max deviation {rep['max_deviation']:.2e} a",
+        rep["symbolic_residual"] == "0" and rep["max_deviation"] < COLLAPSE_TOLERANCE,
+    )
     oc = study.contours.groupby(["cohesion_earth"])["outcome"].nunique()
-    claim("matching DRFT trajectories across gravity", "the three gravities overlap",
-          "one outcome per cohesion at all gravities" if (oc == 1).all() else "outcomes differ between gravities",
-          bool((oc == 1).all()))
+    claim(
+        "matching DRFT trajectories across gravity",
+        "the three gravities overlap",
+        "one outcome per cohesion at all gravities"
+        if (oc == 1).all()
+        else "outcomes differ between gravities",
+        bool((oc == 1).all()),
+    )
     crit = study.critical[study.critical["gravity"].isin(["earth", "moon"])]["critical_angle_deg"]
-    claim("critical angle", f"about {PAPER_CRITICAL_ANGLE:g} deg on Earth and Moon for all cohesions",
-          ", ".join(f"{v:g}" for v in crit) + " deg" if len(crit) else "-",
-          None if crit.empty else bool((abs(crit - PAPER_CRITICAL_ANGLE) <= CRITICAL_ANGLE_TOLERANCE).all()))
+    claim(
+        "critical angle",
+        f"about {PAPER_CRITICAL_ANGLE:g} deg on Earth and Moon for all cohesions",
+        ", ".join(f"{v:g}" for v in crit) + " deg" if len(crit) else "-",
+        None if crit.empty else bool((abs(crit - PAPER_CRITICAL_ANGLE) <= CRITICAL_ANGLE_TOLERANCE).all()),
+    )
     if len(study.divergence):
         worst = float(study.divergence["max_divergence_a_dem"].max())
-        claim("the DEM does not collapse across gravity", "Bond-matched DEM trajectories differ between gravities",
-              f"largest DEM divergence {worst:.3g} a", worst > COLLAPSE_TOLERANCE)
+        claim(
+            "the DEM does not collapse across gravity",
+            "Bond-matched DEM trajectories differ between gravities",
+            f"largest DEM divergence {worst:.3g} a",
+            worst > COLLAPSE_TOLERANCE,
+        )
     else:
         claim("the DEM does not collapse across gravity", "Bond-matched DEM trajectories differ", "-", None)
     if len(study.agreement):
         col = study.agreement[study.agreement["comparison"] == "collapse DRFT"]["agreement"]
-        claim("DRFT maps collapse across gravity", "(implied by the scaling)",
-              f"agreement {', '.join(f'{v:.2f}' for v in col)}", bool((col == 1.0).all()) if len(col) else None)
+        claim(
+            "DRFT maps collapse across gravity",
+            "(implied by the scaling)",
+            f"agreement {', '.join(f'{v:.2f}' for v in col)}",
+            bool((col == 1.0).all()) if len(col) else None,
+        )
     for _, v in calibration_verdicts(study.calibration).iterrows():
-        claim(f"no single Bond-scaled DRFT set fits the DEM (Bo {v['bond_dem']:.3g})",
-              "each gravity needs its own parameters", v["verdict"], v["verdict"] != "one Bond-scaled set fits all gravities")
+        claim(
+            f"no single Bond-scaled DRFT set fits the DEM (Bo {v['bond_dem']:.3g})",
+            "each gravity needs its own parameters",
+            v["verdict"],
+            v["verdict"] != "one Bond-scaled set fits all gravities",
+        )
     return pd.DataFrame(rows, columns=["claim", "paper", "measured", "verdict"])
 
 
-def reproduce(out: Path, *, quick: bool = False, fmt: str = "png", data_dir: Path | None = None,
-              log: Callable[[str], None] = print) -> Path:
+def reproduce(
+    out: Path,
+    *,
+    quick: bool = False,
+    fmt: str = "png",
+    data_dir: Path | None = None,
+    log: Callable[[str], None] = print,
+) -> Path:
     """Compute the study, judge it and write the report folder `out`; returns the path of `report.md`.
 
     `quick` (a few minutes on 2 cores): see `compute_study`. The full run takes 6 to 10
@@ -318,32 +464,45 @@ def render_report(study: Study, claims: pd.DataFrame, out: Path, *, fmt: str = "
     out.mkdir(parents=True, exist_ok=True)
     rep = study.scaling
     md: list[str] = ["# drft reproduce: the paper's claims against what this project measures", ""]
-    md.append(f"Mode: {'quick' if study.quick else 'full'}. Generated {time.strftime('%Y-%m-%d %H:%M:%S')}. "
-              "Figures and the CSV behind each are in this folder. Units: SI unless a column says otherwise.")
+    md.append(
+        f"Mode: {'quick' if study.quick else 'full'}. Generated {time.strftime('%Y-%m-%d %H:%M:%S')}. "
+        "Figures and the CSV behind each are in this folder. Units: SI unless a column says otherwise."
+    )
     md += ["", "## Claims and verdicts", "", _md_table(claims)]
     write_csv(out / "claims.csv", claims)
 
     # 1. Scaling: symbolic and numerical collapse.
     write_json(out / "scaling.json", rep)
-    md += ["", "## 1. DRFT collapses under Froude and Bond scaling", "",
-           "Paper: with t* = t sqrt(g/g*) and c* scaled, Eqs. cohorigeom and cohstareomreturned coincide.", "",
-           f"- Symbolic residual of the g* equation, c* = c g*/g: **{rep['symbolic_residual']}**; per-element "
-           f"(Fx, Fz, torque): {rep['element_residual']}.",
-           f"- With c left unscaled: `{rep['symbolic_residual_unscaled']}`; with the paper's wording c* = c g/g* "
-           f"(notes 4.5): `{rep['symbolic_residual_paper_text']}`.",
-           f"- Numerically (Fr {rep['froude']:g}, {rep['angle_deg']:g} deg, c = {rep['cohesion_earth']:g} Pa on Earth): "
-           f"max deviation {rep['max_deviation']:.2e} a Bond-scaled, outcomes {rep['outcomes']}; "
-           f"unscaled {rep['max_deviation_unscaled']:.3g} a, outcomes {rep['outcomes_unscaled']}."]
+    md += [
+        "",
+        "## 1. DRFT collapses under Froude and Bond scaling",
+        "",
+        "Paper: with t* = t sqrt(g/g*) and c* scaled, Eqs. cohorigeom and cohstareomreturned coincide.",
+        "",
+        f"- Symbolic residual of the g* equation, c* = c g*/g: **{rep['symbolic_residual']}**; per-element "
+        f"(Fx, Fz, torque): {rep['element_residual']}.",
+        f"- With c left unscaled: `{rep['symbolic_residual_unscaled']}`; with the paper's wording c* = c g/g* "
+        f"(notes 4.5): `{rep['symbolic_residual_paper_text']}`.",
+        f"- Numerically (Fr {rep['froude']:g}, {rep['angle_deg']:g} deg, c = {rep['cohesion_earth']:g} Pa on Earth): "
+        f"max deviation {rep['max_deviation']:.2e} a Bond-scaled, outcomes {rep['outcomes']}; "
+        f"unscaled {rep['max_deviation_unscaled']:.3g} a, outcomes {rep['outcomes_unscaled']}.",
+    ]
 
     # 2. Trajectory contours (paper Fig. matlab_implementation).
     save_figure(figures.trajectory_contours(study.contours), out / f"trajectory_contours.{fmt}", dpi=130)
     write_csv(out / "trajectory_contours.csv", study.contours, figures.CONTOUR_UNITS)
     oc = study.contours.groupby(["cohesion_earth", "gravity"])["outcome"].first().unstack()
-    md += ["", "## 2. Matching DRFT trajectories across gravity (Fig. matlab_implementation)", "",
-           f"Angle {figures.CONTOUR_ANGLE:g} deg, Fr {figures.CONTOUR_FROUDE:g}, c = "
-           + " and ".join(f"{c:g}" for c in figures.CONTOUR_COHESIONS_EARTH)
-           + " Pa on Earth, Bond-scaled: the three gravities overlap in scaled "
-           f"coordinates (`trajectory_contours.{fmt}`). Outcomes:", "", _md_table(oc.reset_index())]
+    md += [
+        "",
+        "## 2. Matching DRFT trajectories across gravity (Fig. matlab_implementation)",
+        "",
+        f"Angle {figures.CONTOUR_ANGLE:g} deg, Fr {figures.CONTOUR_FROUDE:g}, c = "
+        + " and ".join(f"{c:g}" for c in figures.CONTOUR_COHESIONS_EARTH)
+        + " Pa on Earth, Bond-scaled: the three gravities overlap in scaled "
+        f"coordinates (`trajectory_contours.{fmt}`). Outcomes:",
+        "",
+        _md_table(oc.reset_index()),
+    ]
 
     # 3. Behaviour maps, separation lines, critical angle.
     df, fits, lines, crit = study.maps, study.fits, study.lines, study.critical
@@ -353,48 +512,117 @@ def render_report(study: Study, claims: pd.DataFrame, out: Path, *, fmt: str = "
     write_csv(out / "published_lines.csv", lines)
     write_csv(out / "critical_angles.csv", crit, {"gamma_s": "J/m^2", "critical_angle_deg": "deg"})
     counts = df.groupby(["gravity", "gamma_s"])["outcome"].value_counts().unstack(fill_value=0).reset_index()
-    md += ["", "## 3. Behaviour maps, separation lines, critical angle", "",
-           "DRFT maps (cohesion c = sigma(gamma_s) by the paper's tensile fit) in the paper's colours with the "
-           f"published lines and lines fitted to each map (`behaviour_maps.{fmt}`). Outcome counts:", "",
-           _md_table(counts), "",
-           f"Paper: critical angle about {PAPER_CRITICAL_ANGLE:g} deg on Earth and Moon for all cohesions. DRFT:", "",
-           _md_table(crit), "",
-           "Published lines on these grids (notes 4.3, 4.4: pi5 = Fr^2 when gamma_s = 0; c_g gamma_s >> rho g a^2): "
-           "fraction of the grid's speeds where each line has a real angle:", "",
-           _md_table(lines[["g", "gamma_s", "pi5_min", "pi5_max", "fraction_real_rc", "fraction_real_ro"]])]
+    md += [
+        "",
+        "## 3. Behaviour maps, separation lines, critical angle",
+        "",
+        "DRFT maps (cohesion c = sigma(gamma_s) by the paper's tensile fit) in the paper's colours with the "
+        f"published lines and lines fitted to each map (`behaviour_maps.{fmt}`). Outcome counts:",
+        "",
+        _md_table(counts),
+        "",
+        f"Paper: critical angle about {PAPER_CRITICAL_ANGLE:g} deg on Earth and Moon for all cohesions. DRFT:",
+        "",
+        _md_table(crit),
+        "",
+        "Published lines on these grids (notes 4.3, 4.4: pi5 = Fr^2 when gamma_s = 0; c_g gamma_s >> rho g a^2): "
+        "fraction of the grid's speeds where each line has a real angle:",
+        "",
+        _md_table(lines[["g", "gamma_s", "pi5_min", "pi5_max", "fraction_real_rc", "fraction_real_ro"]]),
+    ]
     if len(fits):
-        md += ["", "Fitted theta^2 = A - B/pi5^2 (c_g = 1e5 held):", "",
-               _md_table(fits[[c for c in ("gravity", "gamma_s", "line", "A", "A_err", "B", "B_err", "n_points")
-                               if c in fits]])]
+        md += [
+            "",
+            "Fitted theta^2 = A - B/pi5^2 (c_g = 1e5 held):",
+            "",
+            _md_table(
+                fits[
+                    [
+                        c
+                        for c in ("gravity", "gamma_s", "line", "A", "A_err", "B", "B_err", "n_points")
+                        if c in fits
+                    ]
+                ]
+            ),
+        ]
 
     # 4. DEM against DRFT in the disagreement case.
-    md += ["", "## 4. DEM does not collapse; DRFT does (Fig. DEM_traj)", "",
-           f"Every outcome in this report, DEM and DRFT alike, is from drft's classifier `{drft.CLASSIFIER_VERSION}` "
-           "(DEM runs re-classified from their bundled trajectories; DRFT from the continuous solution).", ""]
+    md += [
+        "",
+        "## 4. DEM does not collapse; DRFT does (Fig. DEM_traj)",
+        "",
+        f"Every outcome in this report, DEM and DRFT alike, is from drft's classifier `{drft.CLASSIFIER_VERSION}` "
+        "(DEM runs re-classified from their bundled trajectories; DRFT from the continuous solution).",
+        "",
+    ]
     d, m = study.dem, study.drft
     if len(d):
         save_figure(compare.comparison_figure(d, m), out / f"dem_vs_drft.{fmt}", dpi=130)
-        table = pd.DataFrame({"gravity": d["gravity"], "bond_dem": d["bond_dem"], "gamma_s": d["gamma_s"],
-                              "location": d["location"], "dem_outcome": d["outcome"],
-                              "drft_outcome": m["outcome"].to_numpy(), "drft_cohesion_Pa": m["cohesion"].to_numpy(),
-                              "classifier": drft.CLASSIFIER_VERSION})
-        write_csv(out / "dem_vs_drft_outcomes.csv", table, {"bond_dem": "- (rho g a^2 / gamma_s; inf: cohesionless)",
-                                                            "gamma_s": "J/m^2", "drft_cohesion_Pa": "Pa"})
-        write_csv(out / "divergence.csv", study.divergence, {"bond_dem": "- (rho g a^2 / gamma_s)",
-                                                             "max_divergence_a_dem": "a", "max_divergence_a_drft": "a"})
-        scaled = pd.concat([pd.concat([r["scaled"].assign(model=model, gravity=r["gravity"], bond_dem=r["bond_dem"])
-                                       for _, r in frame.iterrows()]) for model, frame in (("dem", d), ("drft", m))])
-        write_csv(out / "dem_vs_drft.csv", scaled, {"tau": "sqrt(a/g)", "x_a": "a", "z_a": "a",
-                                                     "bond_dem": "- (rho g a^2 / gamma_s)"})
-        md += ["Paper: cohesionless full-stop at all gravities; at Bo = 9.37e-5 ricochet on Earth and Moon, "
-               "roll-out on Bennu. This project's bundled DEM (see `drft dem summary`) and DRFT with "
-               "the same Froude and Bond numbers:", "", _md_table(table), "",
-               "Largest distance between the scaled trajectories of different gravities [a] (DEM against DRFT):", "",
-               _md_table(study.divergence)]
+        table = pd.DataFrame(
+            {
+                "gravity": d["gravity"],
+                "bond_dem": d["bond_dem"],
+                "gamma_s": d["gamma_s"],
+                "location": d["location"],
+                "dem_outcome": d["outcome"],
+                "drft_outcome": m["outcome"].to_numpy(),
+                "drft_cohesion_Pa": m["cohesion"].to_numpy(),
+                "classifier": drft.CLASSIFIER_VERSION,
+            }
+        )
+        write_csv(
+            out / "dem_vs_drft_outcomes.csv",
+            table,
+            {
+                "bond_dem": "- (rho g a^2 / gamma_s; inf: cohesionless)",
+                "gamma_s": "J/m^2",
+                "drft_cohesion_Pa": "Pa",
+            },
+        )
+        write_csv(
+            out / "divergence.csv",
+            study.divergence,
+            {
+                "bond_dem": "- (rho g a^2 / gamma_s)",
+                "max_divergence_a_dem": "a",
+                "max_divergence_a_drft": "a",
+            },
+        )
+        scaled = pd.concat(
+            [
+                pd.concat(
+                    [
+                        r["scaled"].assign(model=model, gravity=r["gravity"], bond_dem=r["bond_dem"])
+                        for _, r in frame.iterrows()
+                    ]
+                )
+                for model, frame in (("dem", d), ("drft", m))
+            ]
+        )
+        write_csv(
+            out / "dem_vs_drft.csv",
+            scaled,
+            {"tau": "sqrt(a/g)", "x_a": "a", "z_a": "a", "bond_dem": "- (rho g a^2 / gamma_s)"},
+        )
+        md += [
+            "Paper: cohesionless full-stop at all gravities; at Bo = 9.37e-5 ricochet on Earth and Moon, "
+            "roll-out on Bennu. This project's bundled DEM (see `drft dem summary`) and DRFT with "
+            "the same Froude and Bond numbers:",
+            "",
+            _md_table(table),
+            "",
+            "Largest distance between the scaled trajectories of different gravities [a] (DEM against DRFT):",
+            "",
+            _md_table(study.divergence),
+        ]
         missing = study.ref["provenance"].get("missing", [])
         if missing:
-            md += ["", f"Not yet in the bundled reference ({len(missing)} stages of the plan): "
-                   + "; ".join(missing[:12]) + (" ..." if len(missing) > 12 else "")]
+            md += [
+                "",
+                f"Not yet in the bundled reference ({len(missing)} stages of the plan): "
+                + "; ".join(missing[:12])
+                + (" ..." if len(missing) > 12 else ""),
+            ]
         if len(study.calibration):
             md += _calibration_section(study.calibration, out)
     else:
@@ -403,43 +631,81 @@ def render_report(study: Study, claims: pd.DataFrame, out: Path, *, fmt: str = "
 
     # 5. alpha / lambda from plate drag.
     table = study.alpha_lambda
-    write_csv(out / "alpha_lambda.csv", table, {"alpha_x_N_cm3": "N/cm^3", "alpha_z_N_cm3": "N/cm^3",
-                                                "alpha_x_err": "N/cm^3", "alpha_z_err": "N/cm^3",
-                                                "paper_alpha_x": "N/cm^3", "paper_alpha_z": "N/cm^3",
-                                                "zeta_li2013_N_m3": "N/m^3"})
+    write_csv(
+        out / "alpha_lambda.csv",
+        table,
+        {
+            "alpha_x_N_cm3": "N/cm^3",
+            "alpha_z_N_cm3": "N/cm^3",
+            "alpha_x_err": "N/cm^3",
+            "alpha_z_err": "N/cm^3",
+            "paper_alpha_x": "N/cm^3",
+            "paper_alpha_z": "N/cm^3",
+            "zeta_li2013_N_m3": "N/m^3",
+        },
+    )
     if study.plate_fits:
         fig = figures.plate_fits(study.plate_fits)
         save_figure(fig, out / f"plate_fits.{fmt}", dpi=130)
         write_csv(out / "plate_fits.csv", fig.table, _PLATE_UNITS)
-    md += ["", "## 5. alpha and lambda from plate drag (Table alpha_lambda)", "",
-           "Quasi-static alpha (F/A over centroid depth) and lambda ((F/A - alpha z)/(rho_c v^2)) from the bundled "
-           f"plate runs (`plate_fits.{fmt}`, `plate_fits.csv`), next to the paper's table (empty where the plate runs "
-           "are not yet bundled):", "", _md_table(table)]
+    md += [
+        "",
+        "## 5. alpha and lambda from plate drag (Table alpha_lambda)",
+        "",
+        "Quasi-static alpha (F/A over centroid depth) and lambda ((F/A - alpha z)/(rho_c v^2)) from the bundled "
+        f"plate runs (`plate_fits.{fmt}`, `plate_fits.csv`), next to the paper's table (empty where the plate runs "
+        "are not yet bundled):",
+        "",
+        _md_table(table),
+    ]
 
     # 6. sigma(gamma_s).
     tt = study.tensile
-    listed = pd.DataFrame({"gamma_s": drft.PAPER_GAMMA_S, "sigma_listed": drft.PAPER_SIGMA_LISTED,
-                           "sigma_fit": [drft.tensile_strength_fit(g) for g in drft.PAPER_GAMMA_S]})
-    write_csv(out / "sigma_gamma.csv", tt, {"gamma_s": "J/m^2", "sigma_dem": "Pa", "sigma_paper_fit": "Pa",
-                                            "sigma_paper_listed": "Pa"})
+    listed = pd.DataFrame(
+        {
+            "gamma_s": drft.PAPER_GAMMA_S,
+            "sigma_listed": drft.PAPER_SIGMA_LISTED,
+            "sigma_fit": [drft.tensile_strength_fit(g) for g in drft.PAPER_GAMMA_S],
+        }
+    )
+    write_csv(
+        out / "sigma_gamma.csv",
+        tt,
+        {"gamma_s": "J/m^2", "sigma_dem": "Pa", "sigma_paper_fit": "Pa", "sigma_paper_listed": "Pa"},
+    )
     _sigma_figure(tt, out / f"sigma_gamma.{fmt}")
-    md += ["", "## 6. Bulk tensile strength sigma(gamma_s)", "",
-           "Paper fit log10 sigma = 1.4354 log10 gamma_s + 1.4303 against its listed values (notes 4.1):", "",
-           _md_table(listed), "", "DEM tensile tests of the bundled reference (peak force over width x 2 r_mean):", "",
-           _md_table(tt) if len(tt) else "(none bundled yet)"]
+    md += [
+        "",
+        "## 6. Bulk tensile strength sigma(gamma_s)",
+        "",
+        "Paper fit log10 sigma = 1.4354 log10 gamma_s + 1.4303 against its listed values (notes 4.1):",
+        "",
+        _md_table(listed),
+        "",
+        "DEM tensile tests of the bundled reference (peak force over width x 2 r_mean):",
+        "",
+        _md_table(tt) if len(tt) else "(none bundled yet)",
+    ]
 
     # 7. The inconsistencies.
-    md += ["", "## 7. Where the paper contradicts itself (notes section 4), as computed here", "",
-           "| item | the paper | computed |", "|---|---|---|",
-           "| 1 sigma | 0, 0.0133, 0.1319, 26.93 Pa | fit: " + ", ".join(f"{v:.4g}" for v in listed["sigma_fit"]) + " Pa |",
-           f"| 2 time step | 3.668 ms | Burns: {dem.burns_time_step(0.96e-3) * 1e6:.3f} us for r = 0.96 mm |",
-           f"| 3 pi5, gamma_s = 0 | reduces to Fr | {float(separation.pi5(1.5, 9.81, 0.0)):.4g} = Fr^2 at 1.5 m/s "
-           f"(Fr = {drft.froude(1.5, 9.81):.4g}) |",
-           f"| 4 c_g gamma_s | comparable to rho g a^2 | 1e5 x 0.1 = 1e4 J/m^2 against {drft.GRAIN_DENSITY * 9.81 * drft.IMPACTOR_RADIUS**2:.3g} "
-           f"(Earth), {drft.GRAIN_DENSITY * 6.27e-5 * drft.IMPACTOR_RADIUS**2:.3g} (Bennu) J/m^2 |",
-           f"| 5 c* | scaled with g/g* | residual with c g/g*: `{rep['symbolic_residual_paper_text']}`; with c g*/g: 0 |",
-           "| 6 restitution | 0.66 | " + _restitution_text() + " |",
-           "| 7 bed | 6900 grains, 133 r x 70 r | 6900 discs of 1.2 mm fill ~200 r at 133 r wide |"]
+    md += [
+        "",
+        "## 7. Where the paper contradicts itself (notes section 4), as computed here",
+        "",
+        "| item | the paper | computed |",
+        "|---|---|---|",
+        "| 1 sigma | 0, 0.0133, 0.1319, 26.93 Pa | fit: "
+        + ", ".join(f"{v:.4g}" for v in listed["sigma_fit"])
+        + " Pa |",
+        f"| 2 time step | 3.668 ms | Burns: {dem.burns_time_step(0.96e-3) * 1e6:.3f} us for r = 0.96 mm |",
+        f"| 3 pi5, gamma_s = 0 | reduces to Fr | {float(separation.pi5(1.5, 9.81, 0.0)):.4g} = Fr^2 at 1.5 m/s "
+        f"(Fr = {drft.froude(1.5, 9.81):.4g}) |",
+        f"| 4 c_g gamma_s | comparable to rho g a^2 | 1e5 x 0.1 = 1e4 J/m^2 against {drft.GRAIN_DENSITY * 9.81 * drft.IMPACTOR_RADIUS**2:.3g} "
+        f"(Earth), {drft.GRAIN_DENSITY * 6.27e-5 * drft.IMPACTOR_RADIUS**2:.3g} (Bennu) J/m^2 |",
+        f"| 5 c* | scaled with g/g* | residual with c g/g*: `{rep['symbolic_residual_paper_text']}`; with c g*/g: 0 |",
+        "| 6 restitution | 0.66 | " + _restitution_text() + " |",
+        "| 7 bed | 6900 grains, 133 r x 70 r | 6900 discs of 1.2 mm fill ~200 r at 133 r wide |",
+    ]
     md += ["", f"Compute time: {study.wall_s:.0f} s."]
     return write_text(out / "report.md", "\n".join(md) + "\n")
 
@@ -460,7 +726,7 @@ def _sigma_figure(tt: pd.DataFrame, path: Path) -> None:
     gs = np.logspace(-2, 4, 50)
     ax.loglog(gs, [drft.tensile_strength_fit(g) for g in gs], "k-", label="paper fit")
     ax.loglog(drft.PAPER_GAMMA_S[1:], drft.PAPER_SIGMA_LISTED[1:], "ks", mfc="none", label="paper listed")
-    for grav, m in (tt.groupby("gravity") if len(tt) else []):
+    for grav, m in tt.groupby("gravity") if len(tt) else []:
         ok = m["sigma_dem"] > 0
         ax.loglog(m["gamma_s"][ok], m["sigma_dem"][ok], "o", label=f"DEM {grav}")
     ax.set_xlabel("gamma_s [J/m^2]")
@@ -477,49 +743,107 @@ def _map_section(study: Study, out: Path, fmt: str) -> list[str]:
     dmap, mmap = study.dem_map, study.drft_map
     if dmap.empty:
         return md + ["No DEM map is bundled (`drft dem map` computes one)."]
-    write_csv(out / "dem_map.csv", dmap, {**SWEEP_UNITS, "bond_c": "- (rho g a / c)",
-                                          "bond_dem": "- (rho g a^2 / gamma_s)", "speed_earth": "m/s"})
+    write_csv(
+        out / "dem_map.csv",
+        dmap,
+        {
+            **SWEEP_UNITS,
+            "bond_c": "- (rho g a / c)",
+            "bond_dem": "- (rho g a^2 / gamma_s)",
+            "speed_earth": "m/s",
+        },
+    )
     write_csv(out / "drft_map_on_dem_grid.csv", mmap, {**SWEEP_UNITS, "bond_c": "- (rho g a / c)"})
     save_figure(compare.map_comparison_figure(dmap, mmap), out / f"dem_vs_drft_maps.{fmt}", dpi=130)
-    write_csv(out / "map_agreement.csv", study.agreement, {"agreement": "- (fraction of cases)",
-                                                           "bond_c": "- (rho g a / c)"})
-    write_csv(out / "map_critical_angles.csv", study.map_critical, {
-        "bond_c": "- (rho g a / c)", "critical_angle_deg_dem": "deg", "critical_angle_deg_drft": "deg"})
-    counts = _bond_text(pd.concat([dmap.assign(model="DEM"), mmap.assign(model="DRFT")]), "bond_c").groupby(
-        ["model", "gravity", "bond_c"])["outcome"].value_counts().unstack(fill_value=0).reset_index()
+    write_csv(
+        out / "map_agreement.csv",
+        study.agreement,
+        {"agreement": "- (fraction of cases)", "bond_c": "- (rho g a / c)"},
+    )
+    write_csv(
+        out / "map_critical_angles.csv",
+        study.map_critical,
+        {"bond_c": "- (rho g a / c)", "critical_angle_deg_dem": "deg", "critical_angle_deg_drft": "deg"},
+    )
+    counts = (
+        _bond_text(pd.concat([dmap.assign(model="DEM"), mmap.assign(model="DRFT")]), "bond_c")
+        .groupby(["model", "gravity", "bond_c"])["outcome"]
+        .value_counts()
+        .unstack(fill_value=0)
+        .reset_index()
+    )
     missing = study.ref.get("map_provenance", {}).get("missing", [])
-    md += ["Paper: behaviour maps from DRFT only, with a critical angle of about 50 deg on Earth and the Moon; "
-           "it never maps the DEM. This project's "
-           f"DEM maps (`drft dem map`; the beds above, {len(dmap)} impacts) next to DRFT on "
-           f"the same grid (`dem_vs_drft_maps.{fmt}`, tables `dem_map.csv`, `drft_map_on_dem_grid.csv`). "
-           "DEM and DRFT share the traction Bond number `bond_c` (not gamma_s, which DRFT reads off the fit). "
-           "Outcome counts:", "", _md_table(counts), "",
-           "Agreement (fraction of cases with the same outcome): DEM against DRFT per gravity, and each model "
-           "between gravities at equal Froude number and angle (1 means the model collapses):", "",
-           _md_table(study.agreement), "", "Critical angle [deg] per Froude number (lowest angle from which every case "
-           "up to the top is a full-stop; NaN: the top angle is not a full-stop):", "", _md_table(study.map_critical)]
+    md += [
+        "Paper: behaviour maps from DRFT only, with a critical angle of about 50 deg on Earth and the Moon; "
+        "it never maps the DEM. This project's "
+        f"DEM maps (`drft dem map`; the beds above, {len(dmap)} impacts) next to DRFT on "
+        f"the same grid (`dem_vs_drft_maps.{fmt}`, tables `dem_map.csv`, `drft_map_on_dem_grid.csv`). "
+        "DEM and DRFT share the traction Bond number `bond_c` (not gamma_s, which DRFT reads off the fit). "
+        "Outcome counts:",
+        "",
+        _md_table(counts),
+        "",
+        "Agreement (fraction of cases with the same outcome): DEM against DRFT per gravity, and each model "
+        "between gravities at equal Froude number and angle (1 means the model collapses):",
+        "",
+        _md_table(study.agreement),
+        "",
+        "Critical angle [deg] per Froude number (lowest angle from which every case "
+        "up to the top is a full-stop; NaN: the top angle is not a full-stop):",
+        "",
+        _md_table(study.map_critical),
+    ]
     if missing:
-        md += ["", f"Map cases not yet computed ({len(missing)}): " + "; ".join(missing[:8])
-               + (" ..." if len(missing) > 8 else "")]
+        md += [
+            "",
+            f"Map cases not yet computed ({len(missing)}): "
+            + "; ".join(missing[:8])
+            + (" ..." if len(missing) > 8 else ""),
+        ]
     return md
 
 
 def _calibration_section(cal: pd.DataFrame, out: Path) -> list[str]:
-    write_csv(out / "calibration.csv", cal, {"bond_dem": "- (rho g a^2 / gamma_s)", "rms": "a",
-                                             "zeta_earth": "N/m^3", "alpha_x": "N/m^3 (at the fit's g; joint: Earth)",
-                                             "cohesion": "Pa (at the fit's g; joint: Earth)"})
+    write_csv(
+        out / "calibration.csv",
+        cal,
+        {
+            "bond_dem": "- (rho g a^2 / gamma_s)",
+            "rms": "a",
+            "zeta_earth": "N/m^3",
+            "alpha_x": "N/m^3 (at the fit's g; joint: Earth)",
+            "cohesion": "Pa (at the fit's g; joint: Earth)",
+        },
+    )
     ver = calibration_verdicts(cal)
-    write_csv(out / "calibration_verdict.csv", ver, {"bond_dem": "- (rho g a^2 / gamma_s)", "rms_worst_single_a": "a",
-                                                     "rms_separate_a": "a", "rms_joint_a": "a"})
-    show = cal[["bond_dem", "fit", "k_alpha", "k_lam", "k_coh", "alpha_x", "lambda", "cohesion", "rms", "converged"]]
-    return ["", "### Differentiable calibration", "",
-            "k_alpha, k_lam, k_coh fitted to the DEM centre positions by Levenberg-Marquardt with forward-mode "
-            "derivatives through diffrax (k_coh held at 0 for the cohesionless bed), per gravity and jointly: one "
-            "shared k for all gravities is exactly DRFT with Froude and Bond scaling. alpha_x in N/m^3 at the "
-            "fit's gravity (joint: Earth), cohesion in Pa, rms position residual in a; `converged` False means "
-            "the optimiser ran out of steps (the fit is then the best found, not a minimum):", "",
-            _md_table(show), "",
-            f"Paper: no single Bond-scaled parameter set reproduces the DEM at all gravities. Here one set fits "
-            f"when the joint rms is at most {JOINT_FIT_TOLERANCE:g} x the rms of separate fits, provided each "
-            f"separate fit is within {GOOD_FIT_RMS:g} a:", "",
-            _md_table(ver) if len(ver) else "(a single gravity only: no joint fit)"]
+    write_csv(
+        out / "calibration_verdict.csv",
+        ver,
+        {
+            "bond_dem": "- (rho g a^2 / gamma_s)",
+            "rms_worst_single_a": "a",
+            "rms_separate_a": "a",
+            "rms_joint_a": "a",
+        },
+    )
+    show = cal[
+        ["bond_dem", "fit", "k_alpha", "k_lam", "k_coh", "alpha_x", "lambda", "cohesion", "rms", "converged"]
+    ]
+    return [
+        "",
+        "### Differentiable calibration",
+        "",
+        "k_alpha, k_lam, k_coh fitted to the DEM centre positions by Levenberg-Marquardt with forward-mode "
+        "derivatives through diffrax (k_coh held at 0 for the cohesionless bed), per gravity and jointly: one "
+        "shared k for all gravities is exactly DRFT with Froude and Bond scaling. alpha_x in N/m^3 at the "
+        "fit's gravity (joint: Earth), cohesion in Pa, rms position residual in a; `converged` False means "
+        "the optimiser ran out of steps (the fit is then the best found, not a minimum):",
+        "",
+        _md_table(show),
+        "",
+        f"Paper: no single Bond-scaled parameter set reproduces the DEM at all gravities. Here one set fits "
+        f"when the joint rms is at most {JOINT_FIT_TOLERANCE:g} x the rms of separate fits, provided each "
+        f"separate fit is within {GOOD_FIT_RMS:g} a:",
+        "",
+        _md_table(ver) if len(ver) else "(a single gravity only: no joint fit)",
+    ]

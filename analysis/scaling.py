@@ -21,7 +21,13 @@ from drft._errors import check_positive, check_range
 
 from ._paper import COLLAPSE_ANGLE, COLLAPSE_COHESION_EARTH, COLLAPSE_FROUDE
 
-__all__ = ["vertical_residuals", "element_residuals", "symbolic_report", "numerical_collapse", "scaling_report"]
+__all__ = [
+    "vertical_residuals",
+    "element_residuals",
+    "symbolic_report",
+    "numerical_collapse",
+    "scaling_report",
+]
 
 
 def vertical_residuals() -> dict:
@@ -51,7 +57,9 @@ def vertical_residuals() -> dict:
     out = {}
     for name, value in (("scaled", c * gs / g), ("unscaled", c), ("paper_text", c * g / gs)):
         out[name] = sp.factor(sp.simplify(expr.subs(cs, value)))
-    out["equation_g"] = sp.Eq(m * z(t).diff(t, 2), (a0 * g * z(t) + lam * rho * z(t).diff(t) ** 2 + c) * A - m * g)
+    out["equation_g"] = sp.Eq(
+        m * z(t).diff(t, 2), (a0 * g * z(t) + lam * rho * z(t).diff(t) ** 2 + c) * A - m * g
+    )
     out["general"] = sp.factor(expr)
     return out
 
@@ -72,8 +80,9 @@ def element_residuals() -> dict:
         dict with `scaled` and `unscaled`: the residual vectors (Fx, Fz, torque) per unit
         element length, starred minus s^2 times unstarred.
     """
-    th, phi, a, g, gs, lam, rho, c, cs, a0 = sp.symbols("theta phi a g g_star lambda rho c c_star alpha_0",
-                                                         positive=True)
+    th, phi, a, g, gs, lam, rho, c, cs, a0 = sp.symbols(
+        "theta phi a g g_star lambda rho c c_star alpha_0", positive=True
+    )
     x1, z0, z1, p1 = sp.symbols("xdot z zdot phidot", real=True)
     bt, gm = sp.symbols("beta gamma", real=True)
     ax, az = sp.Function("alpha_x")(bt, gm), sp.Function("alpha_z")(bt, gm)
@@ -160,8 +169,13 @@ def numerical_collapse(
         curves, outcomes = [], []
         for g in gs:
             c = cohesion_earth * g / drft.EARTH_GRAVITY if scaled else cohesion_earth
-            tr = drft.simulate(gravity=g, speed=drft.speed_from_froude(froude, g), angle_deg=angle_deg,
-                               medium=drft.Medium(cohesion=c), settings=settings)
+            tr = drft.simulate(
+                gravity=g,
+                speed=drft.speed_from_froude(froude, g),
+                angle_deg=angle_deg,
+                medium=drft.Medium(cohesion=c),
+                settings=settings,
+            )
             tu = math.sqrt(tr.radius / g)
             curves.append((tr.t / tu, tr.state[:, :3] / np.array([tr.radius, tr.radius, 1.0])))
             outcomes.append(tr.outcome)

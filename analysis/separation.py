@@ -154,8 +154,15 @@ def boundary_points(df: pd.DataFrame, line: str) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=["speed", "angle_deg"])
 
 
-def fit_separation(maps: pd.DataFrame, line: str, *, fit_cg: bool = False, c_g: float = C_G,
-                   a: float = IMPACTOR_RADIUS, rho: float = GRAIN_DENSITY) -> dict:
+def fit_separation(
+    maps: pd.DataFrame,
+    line: str,
+    *,
+    fit_cg: bool = False,
+    c_g: float = C_G,
+    a: float = IMPACTOR_RADIUS,
+    rho: float = GRAIN_DENSITY,
+) -> dict:
     """Fit theta^2 = A - B / pi5^2 to the boundary points of one or more maps.
 
     Arguments:
@@ -209,8 +216,15 @@ def fit_separation(maps: pd.DataFrame, line: str, *, fit_cg: bool = False, c_g: 
     jtj = sol.jac.T @ sol.jac
     cov = np.linalg.pinv(jtj) * s2
     err = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    out = {"line": line, "A": float(sol.x[0]), "B": float(sol.x[1]), "A_err": float(err[0]), "B_err": float(err[1]),
-           "n_points": int(len(th2)), "rms": float(np.sqrt(np.mean(sol.fun**2)))}
+    out = {
+        "line": line,
+        "A": float(sol.x[0]),
+        "B": float(sol.x[1]),
+        "A_err": float(err[0]),
+        "B_err": float(err[1]),
+        "n_points": int(len(th2)),
+        "rms": float(np.sqrt(np.mean(sol.fun**2))),
+    }
     if fit_cg:
         out["c_g"] = math.exp(sol.x[2])
         out["c_g_err"] = out["c_g"] * float(err[2])

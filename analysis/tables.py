@@ -9,8 +9,15 @@ import drft
 
 from ._io import Column, Schema
 
-__all__ = ["TRAJECTORY_UNITS", "SWEEP_UNITS", "SWEEP_SCHEMA", "trajectory_frame", "sweep_frame", "run_sweep",
-           "summary"]
+__all__ = [
+    "TRAJECTORY_UNITS",
+    "SWEEP_UNITS",
+    "SWEEP_SCHEMA",
+    "trajectory_frame",
+    "sweep_frame",
+    "run_sweep",
+    "summary",
+]
 
 TRAJECTORY_UNITS = {"t": "s", "x": "m", "z": "m", "phi": "rad", "u": "m/s", "w": "m/s", "omega": "rad/s"}
 
@@ -43,24 +50,27 @@ _OPTIONAL = {"required": False}
 
 #: The sweep / behaviour-map table (`drft sweep --out`, DEM maps, `drft map --from-csv`).
 #: Required: what a behaviour map needs; the other SWEEP_UNITS columns are checked where present.
-SWEEP_SCHEMA = Schema("sweep (behaviour map)", (
-    _sweep_column("g", lo=0.0, lo_open=True),
-    _sweep_column("gravity", "text"),
-    _sweep_column("speed", lo=0.0, lo_open=True),
-    _sweep_column("froude", lo=0.0, lo_open=True),
-    _sweep_column("angle_deg", lo=0.0, hi=90.0, lo_open=True),
-    _sweep_column("gamma_s", lo=0.0),
-    _sweep_column("outcome", "category", choices=tuple(drft.OUTCOMES)),
-    _sweep_column("cohesion", lo=0.0, **_OPTIONAL),
-    _sweep_column("bond_c", lo=0.0, lo_open=True, inf_ok=True, **_OPTIONAL),
-    _sweep_column("status", "text", **_OPTIONAL),
-    _sweep_column("t_end", lo=0.0, **_OPTIONAL),
-    _sweep_column("max_depth", **_OPTIONAL),
-    _sweep_column("x_final", **_OPTIONAL),
-    _sweep_column("z_final", **_OPTIONAL),
-    _sweep_column("runout", missing_ok=True, **_OPTIONAL),  # NaN: the disc never touched the bed
-    _sweep_column("n_steps", "integer", lo=0.0, **_OPTIONAL),
-))
+SWEEP_SCHEMA = Schema(
+    "sweep (behaviour map)",
+    (
+        _sweep_column("g", lo=0.0, lo_open=True),
+        _sweep_column("gravity", "text"),
+        _sweep_column("speed", lo=0.0, lo_open=True),
+        _sweep_column("froude", lo=0.0, lo_open=True),
+        _sweep_column("angle_deg", lo=0.0, hi=90.0, lo_open=True),
+        _sweep_column("gamma_s", lo=0.0),
+        _sweep_column("outcome", "category", choices=tuple(drft.OUTCOMES)),
+        _sweep_column("cohesion", lo=0.0, **_OPTIONAL),
+        _sweep_column("bond_c", lo=0.0, lo_open=True, inf_ok=True, **_OPTIONAL),
+        _sweep_column("status", "text", **_OPTIONAL),
+        _sweep_column("t_end", lo=0.0, **_OPTIONAL),
+        _sweep_column("max_depth", **_OPTIONAL),
+        _sweep_column("x_final", **_OPTIONAL),
+        _sweep_column("z_final", **_OPTIONAL),
+        _sweep_column("runout", missing_ok=True, **_OPTIONAL),  # NaN: the disc never touched the bed
+        _sweep_column("n_steps", "integer", lo=0.0, **_OPTIONAL),
+    ),
+)
 
 
 def trajectory_frame(traj: drft.Trajectory) -> pd.DataFrame:
@@ -79,7 +89,10 @@ def sweep_frame(result: drft.SweepResult) -> pd.DataFrame:
             "angle_deg": result.angle_deg,
             "cohesion": result.cohesion,
             "gamma_s": [drft.gamma_s_from_tensile_strength(c) for c in result.cohesion],
-            "bond_c": [drft.traction_bond(c, g, result.radius) for c, g in zip(result.cohesion, result.g, strict=True)],
+            "bond_c": [
+                drft.traction_bond(c, g, result.radius)
+                for c, g in zip(result.cohesion, result.g, strict=True)
+            ],
             "outcome": result.outcome.astype(str),
             "status": result.status.astype(str),
             "t_end": result.t_end,

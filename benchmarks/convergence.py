@@ -25,15 +25,19 @@ def main() -> None:
     t0 = time.perf_counter()
     rep = drft.sweep_convergence(cohesions=cohesions, factor=args.factor)
     print(f"{rep['cases']} cases in {time.perf_counter() - t0:.0f} s; classifier {drft.CLASSIFIER_VERSION}")
-    print(f"outcome agreement with the reference (tolerances / {args.factor:g}, full length): "
-          f"{100 * rep['agreement']:.2f} % ({len(rep['differing'])} differ)")
+    print(
+        f"outcome agreement with the reference (tolerances / {args.factor:g}, full length): "
+        f"{100 * rep['agreement']:.2f} % ({len(rep['differing'])} differ)"
+    )
     for row in rep["differing"]:
-        print(f"  g {row['g']:g} Fr {row['froude']:.2f} {row['angle_deg']:g} deg c {row['cohesion']:.4g} Pa: "
-              f"{row['outcome']} (default) vs {row['reference']} (reference); margin {row['margin']:.2e} a "
-              f"(default {row['margin_default']:.2e} a)")
+        print(
+            f"  g {row['g']:g} Fr {row['froude']:.2f} {row['angle_deg']:g} deg c {row['cohesion']:.4g} Pa: "
+            f"{row['outcome']} (default) vs {row['reference']} (reference); margin {row['margin']:.2e} a "
+            f"(default {row['margin_default']:.2e} a)"
+        )
     ref = rep["reference"]
     print("reference statuses:", {s: int((ref.status == s).sum()) for s in set(ref.status)})
-    print("outcomes:", {o: int((rep['result'].outcome == o).sum()) for o in drft.OUTCOMES})
+    print("outcomes:", {o: int((rep["result"].outcome == o).sum()) for o in drft.OUTCOMES})
 
 
 if __name__ == "__main__":

@@ -21,7 +21,18 @@ import sys
 import tempfile
 import time
 
-CMD = [sys.executable, "-m", "analysis._entry", "simulate", "--gravity", "earth", "--speed", "2", "--angle", "30"]
+CMD = [
+    sys.executable,
+    "-m",
+    "analysis._entry",
+    "simulate",
+    "--gravity",
+    "earth",
+    "--speed",
+    "2",
+    "--angle",
+    "30",
+]
 
 
 def wall(cmd, env) -> float:
@@ -34,9 +45,15 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--runs", type=int, default=5)
     args = p.parse_args()
-    print(f"machine: {platform.processor() or platform.machine()}, {platform.platform()}, {os.cpu_count()} cores")
+    print(
+        f"machine: {platform.processor() or platform.machine()}, {platform.platform()}, {os.cpu_count()} cores"
+    )
     with tempfile.TemporaryDirectory() as tmp:
-        env = {**os.environ, "DRFT_EXPORT_CACHE": os.path.join(tmp, "export"), "DRFT_JAX_CACHE": os.path.join(tmp, "jax")}
+        env = {
+            **os.environ,
+            "DRFT_EXPORT_CACHE": os.path.join(tmp, "export"),
+            "DRFT_JAX_CACHE": os.path.join(tmp, "jax"),
+        }
         cold = wall(CMD, env)
         warm = [wall(CMD, env) for _ in range(args.runs)]
         imports = [wall([sys.executable, "-c", "import analysis.cli, drft"], env) for _ in range(args.runs)]
@@ -45,8 +62,10 @@ def main() -> None:
         wall(CMD, base_env)
         base = [wall(CMD, base_env) for _ in range(args.runs)]
     med, base_med = statistics.median(warm), statistics.median(base)
-    print(f"drft simulate: cold {cold:.2f} s (empty caches); warm median {med:.2f} s of {args.runs} "
-          f"({', '.join(f'{w:.2f}' for w in warm)})")
+    print(
+        f"drft simulate: cold {cold:.2f} s (empty caches); warm median {med:.2f} s of {args.runs} "
+        f"({', '.join(f'{w:.2f}' for w in warm)})"
+    )
     print(f"imports (analysis.cli, drft): median {statistics.median(imports):.2f} s")
     print(f"baseline, compilation cache only: median {base_med:.2f} s; speed-up {base_med / med:.2f}x")
     print(f"target on the 2-core box: warm <= 2.5 s ({'met' if med <= 2.5 else 'NOT met'})")

@@ -93,11 +93,21 @@ def numpy_rhs_vectorised(t, y, k_alpha, k_lam, k_coh, h_c):
     normal = k_lam * vn * vn + coh
     ex = -mirror * k_alpha * depth * ax - normal * cs
     ez = k_alpha * depth * az - normal * sn
-    return [u, w, om, wt @ ex, wt @ ez - 1.0, 2 * (wt @ (cs * ez - sn * ex)), wt @ (ex * vx + ez * vz), wt.sum()]
+    return [
+        u,
+        w,
+        om,
+        wt @ ex,
+        wt @ ez - 1.0,
+        2 * (wt @ (cs * ez - sn * ex)),
+        wt @ (ex * vx + ez * vz),
+        wt.sum(),
+    ]
 
 
 def baseline(y0, k, settings, rhs=None):
     rhs = numpy_rhs if rhs is None else rhs
+
     def rest(t, y, *a):
         return math.hypot(y[3], y[4]) - settings.rest_speed if y[1] < 1 else 1.0
 
@@ -106,8 +116,17 @@ def baseline(y0, k, settings, rhs=None):
 
     rest.terminal = escape.terminal = True
     ts = np.linspace(0, settings.t_max, 4001)
-    sol = solve_ivp(rhs, (0, settings.t_max), y0, method="RK45", t_eval=ts, events=(rest, escape),
-                    rtol=settings.rtol, atol=settings.atol, args=(*k, settings.cohesion_depth))
+    sol = solve_ivp(
+        rhs,
+        (0, settings.t_max),
+        y0,
+        method="RK45",
+        t_eval=ts,
+        events=(rest, escape),
+        rtol=settings.rtol,
+        atol=settings.atol,
+        args=(*k, settings.cohesion_depth),
+    )
     status = "rest" if len(sol.t_events[0]) else ("escape" if len(sol.t_events[1]) else "t_max")
     t = np.r_[sol.t, sol.t_events[0], sol.t_events[1]]
     y = np.vstack([sol.y.T, *(e for e in sol.y_events if len(e))])
@@ -122,7 +141,9 @@ def main() -> None:
     args = p.parse_args()
     cohesions = [drft.tensile_strength_fit(g) for g in drft.PAPER_GAMMA_S]
     settings = drft.SolverSettings()
-    print(f"machine: {platform.processor() or platform.machine()}, {platform.platform()}, {os.cpu_count()} cores")
+    print(
+        f"machine: {platform.processor() or platform.machine()}, {platform.platform()}, {os.cpu_count()} cores"
+    )
     t0 = time.perf_counter()
     res = drft.sweep(cohesions=cohesions, settings=settings)
     cold = time.perf_counter() - t0
@@ -133,8 +154,10 @@ def main() -> None:
         warm.append(time.perf_counter() - t0)
     warm_med = float(np.median(warm))
     n = len(res.g)
-    print(f"drft: {n} trajectories, cold {cold:.1f} s (includes compile), warm median {warm_med:.2f} s "
-          f"of {args.repeats} ({', '.join(f'{w:.2f}' for w in warm)})")
+    print(
+        f"drft: {n} trajectories, cold {cold:.1f} s (includes compile), warm median {warm_med:.2f} s "
+        f"of {args.repeats} ({', '.join(f'{w:.2f}' for w in warm)})"
+    )
 
     rng = np.random.default_rng(args.seed)
     idx = rng.choice(n, size=min(args.sample, n), replace=False)
@@ -155,15 +178,21 @@ def main() -> None:
         base = time.perf_counter() - t0
         per = base / len(idx)
         results[name] = per * n
-        print(f"baseline {name} (solve_ivp RK45, one at a time): {len(idx)} sampled in {base:.1f} s, "
-              f"{per * 1e3:.0f} ms each, extrapolated {per * n:.0f} s for {n}; outcome agreement with drft "
-              f"{100 * match / len(idx):.1f} %")
+        print(
+            f"baseline {name} (solve_ivp RK45, one at a time): {len(idx)} sampled in {base:.1f} s, "
+            f"{per * 1e3:.0f} ms each, extrapolated {per * n:.0f} s for {n}; outcome agreement with drft "
+            f"{100 * match / len(idx):.1f} %"
+        )
     for name, ext in results.items():
         print(f"speed-up over {name}: warm {ext / warm_med:.1f}x, cold {ext / cold:.1f}x")
-    print(f"targets on the 2-core box: warm <= 5 s ({'met' if warm_med <= 5 else 'NOT met'}), "
-          f"cold <= 20 s ({'met' if cold <= 20 else 'NOT met'})")
-    print("outcome agreement of drft with a dense, 10x tighter full-length reference: "
-          "python benchmarks/convergence.py")
+    print(
+        f"targets on the 2-core box: warm <= 5 s ({'met' if warm_med <= 5 else 'NOT met'}), "
+        f"cold <= 20 s ({'met' if cold <= 20 else 'NOT met'})"
+    )
+    print(
+        "outcome agreement of drft with a dense, 10x tighter full-length reference: "
+        "python benchmarks/convergence.py"
+    )
 
 
 if __name__ == "__main__":

@@ -23,7 +23,11 @@ def _masses(r1: float, r2: float, material: GrainMaterial, length: float = 1.0) 
 
 
 def paper_normal_force(
-    r1: float, r2: float, overlap: float, approach_speed: float, gamma_s: float,
+    r1: float,
+    r2: float,
+    overlap: float,
+    approach_speed: float,
+    gamma_s: float,
     material: GrainMaterial = PAPER_MATERIAL,
 ) -> float:
     """Paper Eq. 1: (4/3) E_eff R_eff^1/2 delta^3/2 - 4 pi gamma_s R_eff - eta_n0 m_eff v_n [N, for discs of length 1 m].
@@ -35,30 +39,59 @@ def paper_normal_force(
     r_eff = r1 * r2 / (r1 + r2)
     m1, m2 = _masses(r1, r2, material)
     m_eff = m1 * m2 / (m1 + m2)
-    return (4.0 / 3.0 * e_eff * math.sqrt(r_eff) * overlap**1.5 - 4 * math.pi * gamma_s * r_eff
-            + material.eta_n0 * m_eff * approach_speed)
+    return (
+        4.0 / 3.0 * e_eff * math.sqrt(r_eff) * overlap**1.5
+        - 4 * math.pi * gamma_s * r_eff
+        + material.eta_n0 * m_eff * approach_speed
+    )
 
 
-def _two_grains(lmp, r1: float, r2: float, gap: float, v: float, gamma_s: float, material: GrainMaterial,
-                length: float = 1.0) -> None:
+def _two_grains(
+    lmp,
+    r1: float,
+    r2: float,
+    gap: float,
+    v: float,
+    gamma_s: float,
+    material: GrainMaterial,
+    length: float = 1.0,
+) -> None:
     bed = BedSpec(material=material)
     box = 10 * (r1 + r2)
     for cmd in [
-        "units si", "dimension 2", "atom_style sphere", "boundary p p p", "newton off", "atom_modify map array",
-        f"region box block {-box} {box} {-box} {box} -1e-3 1e-3", "create_box 1 box",
-        "create_atoms 1 single 0 0 0 units box", f"create_atoms 1 single {r1 + r2 + gap!r} 0 0 units box",
-        f"set atom 1 diameter {2 * r1!r}", f"set atom 2 diameter {2 * r2!r}",
+        "units si",
+        "dimension 2",
+        "atom_style sphere",
+        "boundary p p p",
+        "newton off",
+        "atom_modify map array",
+        f"region box block {-box} {box} {-box} {box} -1e-3 1e-3",
+        "create_box 1 box",
+        "create_atoms 1 single 0 0 0 units box",
+        f"create_atoms 1 single {r1 + r2 + gap!r} 0 0 units box",
+        f"set atom 1 diameter {2 * r1!r}",
+        f"set atom 2 diameter {2 * r2!r}",
         f"set type 1 density/disc {material.density * length!r}",
-        "velocity all set 0 0 0", f"set atom 1 vx {0.5 * v!r}", f"set atom 2 vx {-0.5 * v!r}",
-        "comm_modify vel yes", "neighbor 1e-3 bin", "neigh_modify delay 0 every 1 check yes",
-        "pair_style granular", f"pair_coeff * * {D.contact_model(bed, gamma_s)}",
-        "fix nve all nve/sphere disc", "fix twod all enforce2d",
+        "velocity all set 0 0 0",
+        f"set atom 1 vx {0.5 * v!r}",
+        f"set atom 2 vx {-0.5 * v!r}",
+        "comm_modify vel yes",
+        "neighbor 1e-3 bin",
+        "neigh_modify delay 0 every 1 check yes",
+        "pair_style granular",
+        f"pair_coeff * * {D.contact_model(bed, gamma_s)}",
+        "fix nve all nve/sphere disc",
+        "fix twod all enforce2d",
     ]:
         lmp.command(cmd)
 
 
 def lammps_normal_force(
-    r1: float, r2: float, overlap: float, approach_speed: float, gamma_s: float,
+    r1: float,
+    r2: float,
+    overlap: float,
+    approach_speed: float,
+    gamma_s: float,
     material: GrainMaterial = PAPER_MATERIAL,
 ) -> float:
     """The normal force LAMMPS computes for two grains at that overlap and closing speed [N, for discs of length 1 m]."""
@@ -75,8 +108,12 @@ def lammps_normal_force(
 
 
 def measure_restitution(
-    speed: float, r: float = 1.2e-3, gamma_s: float = 0.0, material: GrainMaterial = PAPER_MATERIAL,
-    steps_per_collision: int = 200, length: float = 1.0,
+    speed: float,
+    r: float = 1.2e-3,
+    gamma_s: float = 0.0,
+    material: GrainMaterial = PAPER_MATERIAL,
+    steps_per_collision: int = 200,
+    length: float = 1.0,
 ) -> float:
     """Normal restitution of a head-on collision of two equal grains at closing `speed` [m/s].
 

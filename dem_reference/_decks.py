@@ -83,8 +83,9 @@ def header(numerics: Numerics) -> str:
     )
 
 
-def interactions(bed: BedSpec, numerics: Numerics, gamma_s: float, *, multi: bool,
-                 impactor_cohesion: bool = True) -> str:
+def interactions(
+    bed: BedSpec, numerics: Numerics, gamma_s: float, *, multi: bool, impactor_cohesion: bool = True
+) -> str:
     """Pair style and coefficients, floor, neighbour lists (no gravity, no integrator).
 
     After `read_restart` the pair style and its contact history come from the restart;
@@ -128,7 +129,9 @@ def kinetic_energy_vars(group: str) -> str:
 
 
 def drop_kinetic_energy_vars() -> str:
-    return "uncompute kesum\nuncompute omz\nvariable keg delete\nvariable vrms delete\nvariable ke_atom delete"
+    return (
+        "uncompute kesum\nuncompute omz\nvariable keg delete\nvariable vrms delete\nvariable ke_atom delete"
+    )
 
 
 def settle_until(name: str, threshold: float, min_steps: int, max_steps: int, check_every: int = 500) -> str:

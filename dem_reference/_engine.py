@@ -33,9 +33,7 @@ def _mpich_library() -> str:
     try:
         files = importlib.metadata.files("mpich") or []
     except importlib.metadata.PackageNotFoundError:
-        raise DemError(
-            "the DEM needs the PyPI wheels 'lammps' and 'mpich': pip install '.[dem]'"
-        ) from None
+        raise DemError("the DEM needs the PyPI wheels 'lammps' and 'mpich': pip install '.[dem]'") from None
     for f in files:
         if str(f).endswith("libmpi.so.12"):
             return str(f.locate())
@@ -51,9 +49,7 @@ def load_lammps():
     try:
         from lammps import lammps
     except ImportError:
-        raise DemError(
-            "the DEM needs the PyPI wheels 'lammps' and 'mpich': pip install '.[dem]'"
-        ) from None
+        raise DemError("the DEM needs the PyPI wheels 'lammps' and 'mpich': pip install '.[dem]'") from None
     return lammps
 
 

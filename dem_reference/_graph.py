@@ -58,8 +58,12 @@ class StageCall:
         """A stable name of the call: function, arguments and parent (a Dask key)."""
         cached = self.__dict__.get("_node_id")
         if cached is None:
-            record = {"fn": self.fn.__name__, "args": as_record(self.args), "kwargs": as_record(self.kwargs),
-                      "parent": self.parent.node_id if self.parent else None}
+            record = {
+                "fn": self.fn.__name__,
+                "args": as_record(self.args),
+                "kwargs": as_record(self.kwargs),
+                "parent": self.parent.node_id if self.parent else None,
+            }
             cached = f"{self.fn.__name__}-{stable_hash(record)}"
             object.__setattr__(self, "_node_id", cached)
         return cached
@@ -73,8 +77,9 @@ class StageCall:
         return out[::-1]
 
 
-def execute(call: StageCall, parent: Stage | None, root: Path | None = None,
-            progress: Progress | None = None) -> Stage:
+def execute(
+    call: StageCall, parent: Stage | None, root: Path | None = None, progress: Progress | None = None
+) -> Stage:
     """Run (or find in the cache) one stage, given its parent's stage."""
     kw = {**call.kwargs, "root": root, "progress": progress}
     if call.parent is None:
@@ -82,8 +87,9 @@ def execute(call: StageCall, parent: Stage | None, root: Path | None = None,
     return call.fn(parent, *call.args, **kw)
 
 
-def run_serial(call: StageCall, memo: dict[str, Any], root: Path | None = None,
-               progress: Progress | None = None) -> Stage:
+def run_serial(
+    call: StageCall, memo: dict[str, Any], root: Path | None = None, progress: Progress | None = None
+) -> Stage:
     """Execute a call and its ancestors in this process; `memo` (node_id -> Stage or the
     exception it raised) spares repeated work across calls.
 
@@ -108,8 +114,13 @@ def run_serial(call: StageCall, memo: dict[str, Any], root: Path | None = None,
     return out
 
 
-def run_dask(calls: Sequence[tuple[str, StageCall]], client, *, root: Path | None = None,
-             log: Callable[[str], None] = print) -> tuple[dict[str, Stage], list[str]]:
+def run_dask(
+    calls: Sequence[tuple[str, StageCall]],
+    client,
+    *,
+    root: Path | None = None,
+    log: Callable[[str], None] = print,
+) -> tuple[dict[str, Stage], list[str]]:
     """Execute labelled calls as Dask tasks with their dependencies; return the stages by
     label and the failures (`label: message`).
 
@@ -128,8 +139,9 @@ def run_dask(calls: Sequence[tuple[str, StageCall]], client, *, root: Path | Non
     def submit(call: StageCall):
         if call.node_id not in futures:
             parent = submit(call.parent) if call.parent is not None else None
-            futures[call.node_id] = client.submit(execute, call, parent, root, key=f"{call.node_id}-{where}",
-                                                  pure=False)
+            futures[call.node_id] = client.submit(
+                execute, call, parent, root, key=f"{call.node_id}-{where}", pure=False
+            )
         return futures[call.node_id]
 
     wanted = {label: submit(call) for label, call in calls}
@@ -150,14 +162,25 @@ def run_dask(calls: Sequence[tuple[str, StageCall]], client, *, root: Path | Non
         st = fut.result()
         if name in wanted:
             stages[name] = st
-        log(f"[{done}/{total}] done {name} [{st.kind} {st.key}] stage wall {st.info['wall_s']:.0f} s, "
-            f"ETA {eta / 60:.1f} min")
+        log(
+            f"[{done}/{total}] done {name} [{st.kind} {st.key}] stage wall {st.info['wall_s']:.0f} s, "
+            f"ETA {eta / 60:.1f} min"
+        )
     return stages, failures
 
 
-def make_client(scheduler: str = "local", *, ranks: int = 1, workers: int | None = None,
-                queue: str | None = None, cores: int | None = None, memory: str | None = None,
-                walltime: str | None = None, jobs: int = 1, log: Callable[[str], None] = print):
+def make_client(
+    scheduler: str = "local",
+    *,
+    ranks: int = 1,
+    workers: int | None = None,
+    queue: str | None = None,
+    cores: int | None = None,
+    memory: str | None = None,
+    walltime: str | None = None,
+    jobs: int = 1,
+    log: Callable[[str], None] = print,
+):
     """A `distributed.Client` for `scheduler`.
 
     Arguments:
@@ -185,10 +208,14 @@ def make_client(scheduler: str = "local", *, ranks: int = 1, workers: int | None
         client = Client(scheduler)
     elif scheduler in ("slurm", "pbs"):
         if not (cores and memory and walltime):
-            raise ParameterError("cores/memory/walltime", (cores, memory, walltime),
-                                 f"all three given for --scheduler {scheduler}")
-        cluster = jobqueue_cluster(scheduler, queue=queue, cores=cores, memory=memory, walltime=walltime,
-                                   ranks=ranks)
+            raise ParameterError(
+                "cores/memory/walltime",
+                (cores, memory, walltime),
+                f"all three given for --scheduler {scheduler}",
+            )
+        cluster = jobqueue_cluster(
+            scheduler, queue=queue, cores=cores, memory=memory, walltime=walltime, ranks=ranks
+        )
         cluster.scale(jobs=jobs)
         client = Client(cluster)
     else:
@@ -207,10 +234,17 @@ def jobqueue_cluster(kind: str, *, queue: str | None, cores: int, memory: str, w
     workers = max(1, cores // max(1, ranks))
     # Dask sees `workers` cores (one thread each); the batch system reserves all `cores`.
     if kind == "slurm":
-        return dask_jobqueue.SLURMCluster(queue=queue, cores=workers, processes=workers, memory=memory,
-                                          walltime=walltime, job_cpu=cores)
-    return dask_jobqueue.PBSCluster(queue=queue, cores=workers, processes=workers, memory=memory,
-                                    walltime=walltime, resource_spec=f"select=1:ncpus={cores}:mem={memory}")
+        return dask_jobqueue.SLURMCluster(
+            queue=queue, cores=workers, processes=workers, memory=memory, walltime=walltime, job_cpu=cores
+        )
+    return dask_jobqueue.PBSCluster(
+        queue=queue,
+        cores=workers,
+        processes=workers,
+        memory=memory,
+        walltime=walltime,
+        resource_spec=f"select=1:ncpus={cores}:mem={memory}",
+    )
 
 
 def cost_model(stages: Iterable[Stage]) -> dict[str, float]:

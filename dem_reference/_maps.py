@@ -40,7 +40,17 @@ from ._reference import (
     swap_folder,
 )
 
-__all__ = ["MapPlan", "MAP_PLANS", "PAPER_MAP_PLANS", "run_map", "export_map", "map_calls", "plan_map", "measured_cost", "MAP_DIR"]
+__all__ = [
+    "MapPlan",
+    "MAP_PLANS",
+    "PAPER_MAP_PLANS",
+    "run_map",
+    "export_map",
+    "map_calls",
+    "plan_map",
+    "measured_cost",
+    "MAP_DIR",
+]
 
 MAP_DIR = DATA_DIR / "maps"
 
@@ -82,7 +92,9 @@ class MapPlan:
         if not self.speeds_earth or not self.angles_deg:
             raise ParameterError("speeds_earth/angles_deg", "empty", "at least one speed and one angle")
         if not self.locations or not all(0 < x < 1 for x in self.locations):
-            raise ParameterError("locations", self.locations, "one or more fractions of the bed width in (0, 1)")
+            raise ParameterError(
+                "locations", self.locations, "one or more fractions of the bed width in (0, 1)"
+            )
         if self.gamma_s is not None and not self.gamma_s >= 0:
             raise ParameterError("gamma_s", self.gamma_s, ">= 0 J/m^2, or None")
         if self.keep_every < 1:
@@ -109,22 +121,34 @@ class MapPlan:
 #: speeds and angles, every cell at the paper's three impact locations (144 impacts, about
 #: 40 minutes of 2 cores; `plan_map(PAPER_MAP_PLANS)` gives the cost of the full maps).
 MAP_PLANS: tuple[MapPlan, ...] = (
-    MapPlan(gravities=("earth", "moon"), gamma_s=0.0, speeds_earth=(1.0, 2.5, 4.5, 6.5),
-            angles_deg=(20.0, 30.0, 40.0, 50.0, 60.0, 70.0), locations=(0.3, 0.55, 0.8)),
+    MapPlan(
+        gravities=("earth", "moon"),
+        gamma_s=0.0,
+        speeds_earth=(1.0, 2.5, 4.5, 6.5),
+        angles_deg=(20.0, 30.0, 40.0, 50.0, 60.0, 70.0),
+        locations=(0.3, 0.55, 0.8),
+    ),
 )
 
 
-def _impact_call(plan: MapPlan, r: _Graph, gravity: str, v_earth: float, angle: float, loc: float) -> StageCall:
+def _impact_call(
+    plan: MapPlan, r: _Graph, gravity: str, v_earth: float, angle: float, loc: float
+) -> StageCall:
     g = GRAVITY[gravity]
-    spec = ImpactSpec(speed=froude_scaled_speed(v_earth, g), angle_deg=angle, location=loc,
-                      t_max=plan.reference.t_max if plan.t_max is None else plan.t_max)
+    spec = ImpactSpec(
+        speed=froude_scaled_speed(v_earth, g),
+        angle_deg=angle,
+        location=loc,
+        t_max=plan.reference.t_max if plan.t_max is None else plan.t_max,
+    )
     bed = r.bed(gravity, plan.gamma_at(gravity))
     return StageCall(run_impact, bed, (plan.reference.bed, plan.reference.numerics, spec))
 
 
 def _label(plan: MapPlan, gravity: str, v: float, angle: float, loc: float) -> str:
-    return (f"map {gravity} gamma_s {plan.gamma_at(gravity):g} v_earth {v:g} m/s angle {angle:g} deg "
-            f"loc {loc:g}")
+    return (
+        f"map {gravity} gamma_s {plan.gamma_at(gravity):g} v_earth {v:g} m/s angle {angle:g} deg loc {loc:g}"
+    )
 
 
 def map_calls(plans: Sequence[MapPlan] = MAP_PLANS) -> list[tuple[str, StageCall]]:
@@ -141,9 +165,14 @@ def _all_cases(plans: Sequence[MapPlan]) -> list[tuple[MapPlan, str, float, floa
     return [(p, *case) for p in plans for case in p.cases()]
 
 
-def run_map(plans: Sequence[MapPlan] = MAP_PLANS, *, root: Path | None = None,
-            progress: Callable[[str, int, int], None] | None = None,
-            log: Callable[[str], None] = print, client=None) -> list[str]:
+def run_map(
+    plans: Sequence[MapPlan] = MAP_PLANS,
+    *,
+    root: Path | None = None,
+    progress: Callable[[str, int, int], None] | None = None,
+    log: Callable[[str], None] = print,
+    client=None,
+) -> list[str]:
     """Compute every impact of the maps not yet in the cache; return the failures.
 
     Resumable: finished impacts (and beds) are found by their hashes. A failed impact is
@@ -171,8 +200,14 @@ def run_map(plans: Sequence[MapPlan] = MAP_PLANS, *, root: Path | None = None,
     return failures
 
 
-def export_map(plans: Sequence[MapPlan] = MAP_PLANS, *, root: Path | None = None, out: Path = MAP_DIR,
-               command: str = "drft dem map", replace: bool = False) -> dict:
+def export_map(
+    plans: Sequence[MapPlan] = MAP_PLANS,
+    *,
+    root: Path | None = None,
+    out: Path = MAP_DIR,
+    command: str = "drft dem map",
+    replace: bool = False,
+) -> dict:
     """Write the maps' completed impacts to `out` (`map_runs.csv`, `map_trajectories.csv`,
     `provenance.json`); nothing is computed. Returns the provenance (with `missing`).
 
@@ -203,13 +238,20 @@ def export_map(plans: Sequence[MapPlan] = MAP_PLANS, *, root: Path | None = None
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
     pd.DataFrame(runs).to_csv(tmp / "map_runs.csv", index=False, float_format="%.9g")
     (pd.concat(traj, ignore_index=True) if traj else pd.DataFrame()).to_csv(
-        tmp / "map_trajectories.csv", index=False, float_format="%.7g")
+        tmp / "map_trajectories.csv", index=False, float_format="%.7g"
+    )
     provenance = {
-        **machine_record(command), "plans": [as_record(p) for p in plans], "wall_s_total": sum(walls.values()),
-        "missing": missing, "units": "SI: m, s; trajectories every keep_every-th sample of the stage",
-        "classifier": classifier_version(), "columns": COLUMN_UNITS,
+        **machine_record(command),
+        "plans": [as_record(p) for p in plans],
+        "wall_s_total": sum(walls.values()),
+        "missing": missing,
+        "units": "SI: m, s; trajectories every keep_every-th sample of the stage",
+        "classifier": classifier_version(),
+        "columns": COLUMN_UNITS,
     }
-    (tmp / "provenance.json").write_text(json.dumps(as_record(provenance), indent=2, default=str, allow_nan=False))
+    (tmp / "provenance.json").write_text(
+        json.dumps(as_record(provenance), indent=2, default=str, allow_nan=False)
+    )
     swap_folder(tmp, out)
     return provenance
 
@@ -218,8 +260,13 @@ def export_map(plans: Sequence[MapPlan] = MAP_PLANS, *, root: Path | None = None
 #: gravity) x 13 Froude-scaled speeds x 11 angles, each cell at three impact locations:
 #: 5,148 impacts.
 PAPER_MAP_PLANS: tuple[MapPlan, ...] = tuple(
-    MapPlan(gravities=("earth", "moon", "bennu"), gamma_s=gs, speeds_earth=PAPER_SPEEDS, angles_deg=PAPER_ANGLES,
-            locations=(0.3, 0.55, 0.8))
+    MapPlan(
+        gravities=("earth", "moon", "bennu"),
+        gamma_s=gs,
+        speeds_earth=PAPER_SPEEDS,
+        angles_deg=PAPER_ANGLES,
+        locations=(0.3, 0.55, 0.8),
+    )
     for gs in PAPER_GAMMA_S
 )
 
@@ -261,12 +308,23 @@ def plan_map(plans: Sequence[MapPlan] = PAPER_MAP_PLANS, *, root: Path | None = 
     memo: dict = {}
     for (plan, gravity, *_), (_, call) in zip(_all_cases(plans), map_calls(plans), strict=True):
         key = (gravity, plan.gamma_at(gravity))
-        row = rows.setdefault(key, {"gravity": gravity, "gamma_s": key[1], "impacts": 0, "cached": 0, "steps": [],
-                                    "core_seconds": 0.0})
+        row = rows.setdefault(
+            key,
+            {
+                "gravity": gravity,
+                "gamma_s": key[1],
+                "impacts": 0,
+                "cached": 0,
+                "steps": [],
+                "core_seconds": 0.0,
+            },
+        )
         row["impacts"] += 1
         bed, numerics, spec = call.args
         g = GRAVITY[gravity]
-        steps = math.ceil(spec.t_max * math.sqrt(spec.radius / g) / impact_time_step(bed, numerics, spec, g, key[1]))
+        steps = math.ceil(
+            spec.t_max * math.sqrt(spec.radius / g) / impact_time_step(bed, numerics, spec, g, key[1])
+        )
         row["steps"].append(steps)
         try:
             with lookup_only():
@@ -274,7 +332,16 @@ def plan_map(plans: Sequence[MapPlan] = PAPER_MAP_PLANS, *, root: Path | None = 
             row["cached"] += 1
         except (StageMissing, DemError):
             row["core_seconds"] += steps * fraction * (bed.n_grains + 1) * cost
-    out = [{"gravity": r["gravity"], "gamma_s": r["gamma_s"], "impacts": r["impacts"], "cached": r["cached"],
-            "steps_per_impact": int(np.median(r["steps"])), "core_hours": r["core_seconds"] / 3600,
-            "cost_model_stages": n_measured} for r in rows.values()]
+    out = [
+        {
+            "gravity": r["gravity"],
+            "gamma_s": r["gamma_s"],
+            "impacts": r["impacts"],
+            "cached": r["cached"],
+            "steps_per_impact": int(np.median(r["steps"])),
+            "core_hours": r["core_seconds"] / 3600,
+            "cost_model_stages": n_measured,
+        }
+        for r in rows.values()
+    ]
     return pd.DataFrame(out)

@@ -72,8 +72,15 @@ class Protocol:
     damped_target: float = 0.5
 
     def __post_init__(self) -> None:
-        for name in ("settle_min", "settle_max", "gravity_ramp", "relax_max", "hold",
-                     "rest_speed", "damped_target"):
+        for name in (
+            "settle_min",
+            "settle_max",
+            "gravity_ramp",
+            "relax_max",
+            "hold",
+            "rest_speed",
+            "damped_target",
+        ):
             check_positive(name, getattr(self, name))
         check_range("prep_damping", self.prep_damping, 0, math.inf, hi_open=True, unit="1/t_g")
         if not (isinstance(self.cohesion_levels, int) and self.cohesion_levels >= 1):
@@ -320,15 +327,18 @@ def time_step(bed: BedSpec, numerics: Numerics, v_ref: float, gamma_s: float, g:
     m = bed.disc_mass(bed.r_min) / m0
     e_star = bed.material.effective_modulus / (bed.areal_density * g)  # Pi_E
     v = v_ref / math.sqrt(g * r0)
-    dt = min(hertz_collision_time(0.5 * m, 0.5 * r, v, e_star) / numerics.steps_per_collision, numerics.dt_max)
+    dt = min(
+        hertz_collision_time(0.5 * m, 0.5 * r, v, e_star) / numerics.steps_per_collision, numerics.dt_max
+    )
     if gamma_s > 0:
         pull_off = 4.0 * math.pi * (gamma_s / (bed.areal_density * g * r0)) * 0.5 * r
         dt = min(dt, m * numerics.max_kick / pull_off)
     return dt * bed.grain_time(g)
 
 
-def similarity_groups(bed: BedSpec, g: float, gamma_s: float, radius: float = IMPACTOR_RADIUS,
-                      dt: float | None = None) -> dict:
+def similarity_groups(
+    bed: BedSpec, g: float, gamma_s: float, radius: float = IMPACTOR_RADIUS, dt: float | None = None
+) -> dict:
     """The dimensionless groups of a DEM run (`dem_similarity.md`), JSON-ready.
 
     Returns:

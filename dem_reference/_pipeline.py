@@ -170,8 +170,16 @@ def _stage(
         tmp.rename(failed)
         raise
     steps_run = _last_step(tmp / "in.log")
-    info = {**record, "kind": kind, "key": key, "wall_s": time.time() - t0, "steps": total,
-            "steps_run": steps_run, "ranks": numerics.ranks, **results}
+    info = {
+        **record,
+        "kind": kind,
+        "key": key,
+        "wall_s": time.time() - t0,
+        "steps": total,
+        "steps_run": steps_run,
+        "ranks": numerics.ranks,
+        **results,
+    }
     info["date"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
     (tmp / "stage.json").write_text(json.dumps(as_record(info), indent=2, default=str, allow_nan=False))
     try:
@@ -277,8 +285,9 @@ def _undamp() -> str:
     return "unfix visc\nunfix viscrot"
 
 
-def _relax_to_rest(bed: BedSpec, g: float, dt: float, group: str, relax_steps: int,
-                   rounds: int = 4) -> tuple[str, int]:
+def _relax_to_rest(
+    bed: BedSpec, g: float, dt: float, group: str, relax_steps: int, rounds: int = 4
+) -> tuple[str, int]:
     """Relax until the bed passes the rest criterion, then write it.
 
     Each round relaxes with the preparation damping on (already on at entry) down to the
@@ -409,8 +418,15 @@ def _numerics_key(numerics: Numerics) -> dict:
     return rec
 
 
-def _from_restart(parent: Stage, bed: BedSpec, numerics: Numerics, gamma_s: float, multi: bool,
-                  impactor_cohesion: bool = True, keep_history: bool = True) -> str:
+def _from_restart(
+    parent: Stage,
+    bed: BedSpec,
+    numerics: Numerics,
+    gamma_s: float,
+    multi: bool,
+    impactor_cohesion: bool = True,
+    keep_history: bool = True,
+) -> str:
     """Read the parent's bed and set up the contact law.
 
     `keep_history`: from the restart, with positions, velocities, groups (`base`,
@@ -530,7 +546,9 @@ def add_cohesion(
     pull = 4 * math.pi * gamma_s * 0.5 * bed.r_mean
     t_coh = math.sqrt(bed.r_mean * m / max(pull, m * g))
     level_steps = D.steps(2 * t_coh, dt)
-    rest_lines, rest_steps = _relax_to_rest(bed, g, dt, "mobile", D.steps(pr.relax_max * bed.grain_time(g), dt))
+    rest_lines, rest_steps = _relax_to_rest(
+        bed, g, dt, "mobile", D.steps(pr.relax_max * bed.grain_time(g), dt)
+    )
     levels = pr.cohesion_levels
 
     def build(path: Path) -> tuple[str, int]:
@@ -607,13 +625,26 @@ def similar_bed(
         return deck, 0
 
     def finish(path: Path) -> dict:
-        rest = {k: parent.info[k] for k in ("rest_rms_max", "rest_rms_final", "rest_limit", "rest_window",
-                                            "at_rest") if k in parent.info}
-        return {**_bed_results(path, bed, g), **rest, "dt": parent.info.get("dt", math.nan) / q,
-                "velocity_scale": q}
+        rest = {
+            k: parent.info[k]
+            for k in ("rest_rms_max", "rest_rms_final", "rest_limit", "rest_window", "at_rest")
+            if k in parent.info
+        }
+        return {
+            **_bed_results(path, bed, g),
+            **rest,
+            "dt": parent.info.get("dt", math.nan) / q,
+            "velocity_scale": q,
+        }
 
-    record = {**_bed_record(bed, numerics), "parent": parent.key, "g": g, "g_from": g0,
-              "gamma_s": gamma_s, "similar": True}
+    record = {
+        **_bed_record(bed, numerics),
+        "parent": parent.key,
+        "g": g,
+        "g_from": g0,
+        "gamma_s": gamma_s,
+        "similar": True,
+    }
     return _stage("similar", record, build, finish, numerics, root, progress)
 
 
@@ -732,8 +763,15 @@ def run_impact(
         deck = "\n".join(
             [
                 "# drft DEM stage: impact",
-                _from_restart(parent, bed, numerics, gamma_s, multi=True,
-                              impactor_cohesion=spec.impactor_cohesion, keep_history=keep_history),
+                _from_restart(
+                    parent,
+                    bed,
+                    numerics,
+                    gamma_s,
+                    multi=True,
+                    impactor_cohesion=spec.impactor_cohesion,
+                    keep_history=keep_history,
+                ),
                 f"create_atoms 2 single {D.fmt(x0)} {D.fmt(y0)} 0 units box",
                 "group disc type 2",
                 # Division by zero (a LAMMPS error) if create_atoms skipped the point.
@@ -783,7 +821,9 @@ def run_impact(
             [{"step": 0, "t": 0.0, "x": x0, "z": y0 - surface, "u": u0, "w": w0, "omega": 0.0}]
         )
         s = pd.concat([row0, s[s["step"] > 0]], ignore_index=True)
-        traj = s.merge(av, on="step", how="left").fillna({"contacts": 0.0, "fx": 0.0, "fz": 0.0, "omega_mean": 0.0})
+        traj = s.merge(av, on="step", how="left").fillna(
+            {"contacts": 0.0, "fx": 0.0, "fz": 0.0, "omega_mean": 0.0}
+        )
         # phi from the interval means of omega: the exact sum of omega dt over the steps.
         dts = np.diff(traj["t"].to_numpy(), prepend=0.0)
         traj["phi"] = np.cumsum(traj["omega_mean"].to_numpy() * dts)
@@ -791,13 +831,28 @@ def run_impact(
         if not np.isfinite(traj.to_numpy()).all():
             raise DemError("impact trajectory contains non-finite values")
         traj.to_csv(path / "trajectory.csv", index=False, float_format="%.9g")
-        return {"dt": dt, "surface_height": surface, "release_x": x0, "release_z": y0 - surface,
-                "u0": u0, "w0": w0, "t_unit": t_unit, "rows": int(len(traj)),
-                "t_end": float(traj["t"].iloc[-1]), "bed_ke_fraction": bed_ke / disc_ke,
-                "bed_rest_rms": parent.info["rest_rms_max"]}
+        return {
+            "dt": dt,
+            "surface_height": surface,
+            "release_x": x0,
+            "release_z": y0 - surface,
+            "u0": u0,
+            "w0": w0,
+            "t_unit": t_unit,
+            "rows": int(len(traj)),
+            "t_end": float(traj["t"].iloc[-1]),
+            "bed_ke_fraction": bed_ke / disc_ke,
+            "bed_rest_rms": parent.info["rest_rms_max"],
+        }
 
-    record = {**_bed_record(bed, numerics), "parent": parent.key, "g": g, "gamma_s": gamma_s, "impact": spec,
-              "keep_history": keep_history}
+    record = {
+        **_bed_record(bed, numerics),
+        "parent": parent.key,
+        "g": g,
+        "gamma_s": gamma_s,
+        "impact": spec,
+        "keep_history": keep_history,
+    }
     return _stage("impact", record, build, finish, numerics, root, progress)
 
 
@@ -945,14 +1000,21 @@ def run_tensile(
         t = raw[:, 0] * dt
         force = -raw[:, 1]
         table = pd.DataFrame(
-            {"t": t, "displacement": spec.speed * t, "force": force,
-             "stress": force / (bed.width * 2 * bed.r_mean)}
+            {
+                "t": t,
+                "displacement": spec.speed * t,
+                "force": force,
+                "stress": force / (bed.width * 2 * bed.r_mean),
+            }
         )
         table.to_csv(path / "tensile.csv", index=False, float_format="%.9g")
-        return {"dt": dt, "layer": layer, "rows": int(len(table)),
-                "peak_force": float(table["force"].max()), "peak_stress": float(table["stress"].max())}
+        return {
+            "dt": dt,
+            "layer": layer,
+            "rows": int(len(table)),
+            "peak_force": float(table["force"].max()),
+            "peak_stress": float(table["stress"].max()),
+        }
 
     record = {**_bed_record(bed, numerics), "parent": parent.key, "g": g, "gamma_s": gamma_s, "tensile": spec}
     return _stage("tensile", record, build, finish, numerics, root, progress)
-
-

@@ -151,8 +151,9 @@ class _Graph:
             if gravity == "earth":
                 call = StageCall(settle_bed, None, (bed, p.numerics), {"g": GRAVITY["earth"]})
             else:
-                call = StageCall(change_gravity, self.base("earth", length), (bed, p.numerics),
-                                 {"g": GRAVITY[gravity]})
+                call = StageCall(
+                    change_gravity, self.base("earth", length), (bed, p.numerics), {"g": GRAVITY[gravity]}
+                )
             self._beds[key] = call
         return self._beds[key]
 
@@ -161,8 +162,12 @@ class _Graph:
             return self.base(gravity, length)
         key = (gravity, gamma_s, length)
         if key not in self._beds:
-            self._beds[key] = StageCall(add_cohesion, self.base(gravity, length),
-                                        (self.spec(length), self.plan.numerics), {"gamma_s": gamma_s})
+            self._beds[key] = StageCall(
+                add_cohesion,
+                self.base(gravity, length),
+                (self.spec(length), self.plan.numerics),
+                {"gamma_s": gamma_s},
+            )
         return self._beds[key]
 
     def similar(self, gravity: str, bennu_gamma: float) -> tuple[StageCall, BedSpec]:
@@ -175,13 +180,22 @@ class _Graph:
             self._beds[key] = StageCall(similar_bed, earth, (spec, self.plan.numerics), {"g": g})
         return self._beds[key], spec
 
-    def impact(self, gravity: str, bennu_gamma: float, loc: float, length: float | None = None,
-               **extra) -> StageCall:
+    def impact(
+        self, gravity: str, bennu_gamma: float, loc: float, length: float | None = None, **extra
+    ) -> StageCall:
         p = self.plan
-        spec = ImpactSpec(speed=speed_from_froude(p.froude, GRAVITY[gravity]), angle_deg=p.angle_deg,
-                          location=loc, t_max=p.t_max, **extra)
-        return StageCall(run_impact, self.bed(gravity, p.gamma_s(gravity, bennu_gamma), length),
-                         (self.spec(length), p.numerics, spec))
+        spec = ImpactSpec(
+            speed=speed_from_froude(p.froude, GRAVITY[gravity]),
+            angle_deg=p.angle_deg,
+            location=loc,
+            t_max=p.t_max,
+            **extra,
+        )
+        return StageCall(
+            run_impact,
+            self.bed(gravity, p.gamma_s(gravity, bennu_gamma), length),
+            (self.spec(length), p.numerics, spec),
+        )
 
 
 #: Stage kinds that are beds (exported to beds.csv).
@@ -199,15 +213,21 @@ def _tasks(plan: ReferencePlan, r: _Graph) -> Iterator[tuple[str, StageCall]]:
 
     def control(gravity: str, bennu_gamma: float, loc: float) -> StageCall:
         bed, spec = r.similar(gravity, bennu_gamma)
-        imp = ImpactSpec(speed=speed_from_froude(plan.froude, GRAVITY[gravity]), angle_deg=plan.angle_deg,
-                         location=loc, t_max=plan.t_max)
+        imp = ImpactSpec(
+            speed=speed_from_froude(plan.froude, GRAVITY[gravity]),
+            angle_deg=plan.angle_deg,
+            location=loc,
+            t_max=plan.t_max,
+        )
         return StageCall(run_impact, bed, (spec, plan.numerics, imp), {"keep_history": False})
 
     def tensile(gravity: str, gs: float) -> StageCall:
         return StageCall(run_tensile, r.bed(gravity, gs), (plan.bed, plan.numerics, TensileSpec()))
 
     def plate(gravity: str, gs: float, v: float, dist: float) -> StageCall:
-        return StageCall(run_plate, r.bed(gravity, gs), (plan.bed, plan.numerics, PlateSpec(speed=v, distance=dist)))
+        return StageCall(
+            run_plate, r.bed(gravity, gs), (plan.bed, plan.numerics, PlateSpec(speed=v, distance=dist))
+        )
 
     # Cheap and decisive first: the null control (every member costs like an Earth run) and
     # the Earth and Moon disagreement case; then the costlier Bond-matched Earth beds, the
@@ -225,12 +245,17 @@ def _tasks(plan: ReferencePlan, r: _Graph) -> Iterator[tuple[str, StageCall]]:
     for gravity in ("earth", "moon"):
         yield f"impact {gravity} bennu-gamma {first} loc {loc0}", impact(gravity, first, loc0)
     for gravity in plan.impactor_cohesion_control:
-        yield (f"impact {gravity} bennu-gamma {first} loc {loc0} impactor-cohesionless",
-               impact(gravity, first, loc0, impactor_cohesion=False))
+        yield (
+            f"impact {gravity} bennu-gamma {first} loc {loc0} impactor-cohesionless",
+            impact(gravity, first, loc0, impactor_cohesion=False),
+        )
     for length in lengths:
         for gravity in ("earth", "moon"):
             for gb in (0.0, first):
-                yield f"impact {gravity} bennu-gamma {gb} loc {loc0} L {length:g}", impact(gravity, gb, loc0, length)
+                yield (
+                    f"impact {gravity} bennu-gamma {gb} loc {loc0} L {length:g}",
+                    impact(gravity, gb, loc0, length),
+                )
     for gravity, gs in plan.tensile:
         if gravity != "bennu":
             yield f"tensile {gravity} gamma {gs}", tensile(gravity, gs)
@@ -258,8 +283,9 @@ def _tasks(plan: ReferencePlan, r: _Graph) -> Iterator[tuple[str, StageCall]]:
                 yield f"impact {gravity} bennu-gamma {gb} loc {loc}", impact(gravity, gb, loc)
 
 
-def plan_tasks(plan: ReferencePlan = REFERENCE_PLAN, only: tuple[str, ...] | None = None
-               ) -> list[tuple[str, StageCall]]:
+def plan_tasks(
+    plan: ReferencePlan = REFERENCE_PLAN, only: tuple[str, ...] | None = None
+) -> list[tuple[str, StageCall]]:
     """The plan's labelled `StageCall`s in computing order (`only`: labels starting with
     one of these prefixes)."""
     calls = list(_tasks(plan, _Graph(plan)))
@@ -300,7 +326,9 @@ def run_reference(
             if not keep_going:
                 raise
             continue
-        log(f"done {label} [{st.kind} {st.key}] in {time.time() - t0:.0f} s (stage wall {st.info['wall_s']:.0f} s)")
+        log(
+            f"done {label} [{st.kind} {st.key}] in {time.time() - t0:.0f} s (stage wall {st.info['wall_s']:.0f} s)"
+        )
     return failures
 
 
@@ -340,7 +368,9 @@ def export_reference(
 
     out = Path(out)
     if not replace:
-        guard_bundled(out, ["impact_runs", "plate_runs", "tensile_runs"], {f"{s.kind}-{s.key}" for s in stages}, root)
+        guard_bundled(
+            out, ["impact_runs", "plate_runs", "tensile_runs"], {f"{s.kind}-{s.key}" for s in stages}, root
+        )
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
     (tmp / "decks").mkdir()
@@ -350,15 +380,30 @@ def export_reference(
     bed_rows = []
     for st in beds.values():
         i = st.info
-        bed_rows.append({
-            "bed_id": st.key, "stage": st.kind, "parent": i.get("parent", ""), "gravity": gravity_name(st.g),
-            "g": st.g, "gamma_s": st.gamma_s, "n_grains": i["n_grains"],
-            "packing_fraction": i["packing_fraction"], "surface_height": i["surface_height"],
-            "surface_roughness": i["surface_roughness"], "bed_depth": i["bed_depth"],
-            "ke_per_grain": i["ke_per_grain"], "ke_ratio": i["ke_ratio_final"],
-            "rest_rms_max": i["rest_rms_max"], "rest_limit": i["rest_limit"], "at_rest": i["at_rest"],
-            **stage_groups(st), "dt": i["dt"], "steps": i["steps"], "wall_s": i["wall_s"],
-        })
+        bed_rows.append(
+            {
+                "bed_id": st.key,
+                "stage": st.kind,
+                "parent": i.get("parent", ""),
+                "gravity": gravity_name(st.g),
+                "g": st.g,
+                "gamma_s": st.gamma_s,
+                "n_grains": i["n_grains"],
+                "packing_fraction": i["packing_fraction"],
+                "surface_height": i["surface_height"],
+                "surface_roughness": i["surface_roughness"],
+                "bed_depth": i["bed_depth"],
+                "ke_per_grain": i["ke_per_grain"],
+                "ke_ratio": i["ke_ratio_final"],
+                "rest_rms_max": i["rest_rms_max"],
+                "rest_limit": i["rest_limit"],
+                "at_rest": i["at_rest"],
+                **stage_groups(st),
+                "dt": i["dt"],
+                "steps": i["steps"],
+                "wall_s": i["wall_s"],
+            }
+        )
         shutil.copy(st.path / "in.lammps", tmp / "decks" / f"{st.kind}-{st.key}.lammps")
     impacts, traj, plates, plate_rows, tens, tens_rows = [], [], [], [], [], []
     for st in stages:
@@ -374,10 +419,22 @@ def export_reference(
             t.insert(0, "run_id", run_id)
             plates.append(t)
             spec = i["plate"]
-            plate_rows.append({"run_id": run_id, "bed_id": i["parent"], "gravity": gravity_name(st.g), "g": st.g,
-                               "gamma_s": st.gamma_s, "speed": spec["speed"], "height": spec["height"],
-                               "top_depth": spec["top_depth"], "distance": spec["distance"], "dt": i["dt"],
-                               "rows": i["rows"], "wall_s": i["wall_s"]})
+            plate_rows.append(
+                {
+                    "run_id": run_id,
+                    "bed_id": i["parent"],
+                    "gravity": gravity_name(st.g),
+                    "g": st.g,
+                    "gamma_s": st.gamma_s,
+                    "speed": spec["speed"],
+                    "height": spec["height"],
+                    "top_depth": spec["top_depth"],
+                    "distance": spec["distance"],
+                    "dt": i["dt"],
+                    "rows": i["rows"],
+                    "wall_s": i["wall_s"],
+                }
+            )
         elif st.kind == "tensile":
             run_id = f"tensile-{st.key}"
             t = pd.read_csv(st.path / "tensile.csv")
@@ -385,16 +442,32 @@ def export_reference(
             # The stage keeps every sample (the peak comes from them); bundle at most ~1000.
             tens.append(t.iloc[:: max(1, len(t) // 1000)])
             spec = i["tensile"]
-            tens_rows.append({"run_id": run_id, "bed_id": i["parent"], "gravity": gravity_name(st.g), "g": st.g,
-                              "gamma_s": st.gamma_s, "speed": spec["speed"], "layer": i["layer"],
-                              "peak_force": i["peak_force"], "peak_stress": i["peak_stress"],
-                              "initial_force": float(t["force"].iloc[0]), "final_force": float(t["force"].iloc[-1]),
-                              "dt": i["dt"],
-                              "rows": i["rows"], "wall_s": i["wall_s"]})
+            tens_rows.append(
+                {
+                    "run_id": run_id,
+                    "bed_id": i["parent"],
+                    "gravity": gravity_name(st.g),
+                    "g": st.g,
+                    "gamma_s": st.gamma_s,
+                    "speed": spec["speed"],
+                    "layer": i["layer"],
+                    "peak_force": i["peak_force"],
+                    "peak_stress": i["peak_stress"],
+                    "initial_force": float(t["force"].iloc[0]),
+                    "final_force": float(t["force"].iloc[-1]),
+                    "dt": i["dt"],
+                    "rows": i["rows"],
+                    "wall_s": i["wall_s"],
+                }
+            )
         shutil.copy(st.path / "in.lammps", tmp / "decks" / f"{st.kind}-{st.key}.lammps")
 
     def write(name: str, frames: list | pd.DataFrame) -> None:
-        df = frames if isinstance(frames, pd.DataFrame) else (pd.concat(frames, ignore_index=True) if frames else pd.DataFrame())
+        df = (
+            frames
+            if isinstance(frames, pd.DataFrame)
+            else (pd.concat(frames, ignore_index=True) if frames else pd.DataFrame())
+        )
         df.to_csv(tmp / name, index=False, float_format="%.9g")
 
     write("beds.csv", pd.DataFrame(bed_rows))
@@ -409,8 +482,10 @@ def export_reference(
         **machine_record(command),
         "plan": as_record(plan),
         "wall_s_total": sum(s.info["wall_s"] for s in [*beds.values(), *stages]),
-        "stages": {s.key: {"kind": s.kind, "wall_s": s.info["wall_s"], "date": s.info.get("date")}
-                   for s in [*beds.values(), *stages]},
+        "stages": {
+            s.key: {"kind": s.kind, "wall_s": s.info["wall_s"], "date": s.info.get("date")}
+            for s in [*beds.values(), *stages]
+        },
         "missing": missing,
         "constants": {"impactor_radius": IMPACTOR_RADIUS, "density": GRAIN_DENSITY, "gravity": GRAVITY},
         "units": BED_UNITS,
@@ -418,13 +493,17 @@ def export_reference(
         "classifier": classifier_version(),
         "columns": COLUMN_UNITS,
     }
-    (tmp / "provenance.json").write_text(json.dumps(as_record(provenance), indent=2, default=str, allow_nan=False))
+    (tmp / "provenance.json").write_text(
+        json.dumps(as_record(provenance), indent=2, default=str, allow_nan=False)
+    )
     swap_folder(tmp, out)
     return provenance
 
 
-BED_UNITS = ("SI: m, s, kg, N, J; discs of out-of-plane length L (column `length`), masses rho pi r^2 L, "
-             "point-contact forces in N")
+BED_UNITS = (
+    "SI: m, s, kg, N, J; discs of out-of-plane length L (column `length`), masses rho pi r^2 L, "
+    "point-contact forces in N"
+)
 OUT_OF_PLANE_NOTE = (
     "LAMMPS 2D discs carry point-contact forces: every disc is a rod of length L. `density/disc 2600` alone "
     "(what the paper's decks imply) is L = 1 m; the paper's tensile normalisation implies L = 2 r_mean and its "
@@ -432,15 +511,40 @@ OUT_OF_PLANE_NOTE = (
 )
 #: Units of the columns of impact_runs.csv, beds.csv and the maps' map_runs.csv.
 COLUMN_UNITS = {
-    "g": "m/s^2", "gamma_s": "J/m^2", "bond_dem": "- (rho g a^2 / gamma_s; empty when gamma_s = 0)",
-    "pi_e": "- (E* / (rho g L))", "pi_eta": "- (eta_n0 sqrt(a/g))", "adhesion_elastic": "- (gamma_s / (E* r_mean/2))",
-    "length": "m (out-of-plane L)", "length_over_a": "-", "r_mean_over_a": "-", "dt_over_t": "- (dt / sqrt(a/g))",
-    "speed": "m/s", "froude": "-", "angle_deg": "deg", "radius": "m", "surface_height": "m", "release_x": "m",
-    "release_z": "m", "u0": "m/s", "w0": "m/s", "dt": "s", "t_end": "s", "t_unit": "s (sqrt(a/g))",
-    "bed_ke_fraction": "- (bed KE / impactor KE)", "bed_rest_rms": "sqrt(g r_mean)", "rest_rms_max": "sqrt(g r_mean)",
-    "rest_limit": "sqrt(g r_mean)", "wall_s": "s", "location": "- (fraction of bed width)",
-    "packing_fraction": "-", "bed_depth": "m", "ke_per_grain": "J", "ke_ratio": "- (m g r_mean)",
-    "youngs_modulus": "Pa", "eta_n0": "1/s",
+    "g": "m/s^2",
+    "gamma_s": "J/m^2",
+    "bond_dem": "- (rho g a^2 / gamma_s; empty when gamma_s = 0)",
+    "pi_e": "- (E* / (rho g L))",
+    "pi_eta": "- (eta_n0 sqrt(a/g))",
+    "adhesion_elastic": "- (gamma_s / (E* r_mean/2))",
+    "length": "m (out-of-plane L)",
+    "length_over_a": "-",
+    "r_mean_over_a": "-",
+    "dt_over_t": "- (dt / sqrt(a/g))",
+    "speed": "m/s",
+    "froude": "-",
+    "angle_deg": "deg",
+    "radius": "m",
+    "surface_height": "m",
+    "release_x": "m",
+    "release_z": "m",
+    "u0": "m/s",
+    "w0": "m/s",
+    "dt": "s",
+    "t_end": "s",
+    "t_unit": "s (sqrt(a/g))",
+    "bed_ke_fraction": "- (bed KE / impactor KE)",
+    "bed_rest_rms": "sqrt(g r_mean)",
+    "rest_rms_max": "sqrt(g r_mean)",
+    "rest_limit": "sqrt(g r_mean)",
+    "wall_s": "s",
+    "location": "- (fraction of bed width)",
+    "packing_fraction": "-",
+    "bed_depth": "m",
+    "ke_per_grain": "J",
+    "ke_ratio": "- (m g r_mean)",
+    "youngs_modulus": "Pa",
+    "eta_n0": "1/s",
 }
 
 
@@ -474,15 +578,30 @@ def impact_record(st: Stage) -> dict:
     """One row of `impact_runs.csv` (and of the maps' `map_runs.csv`) for an impact stage (SI)."""
     i, spec = st.info, st.info["impact"]
     return {
-        "run_id": f"impact-{st.key}", "bed_id": i["parent"], "gravity": gravity_name(st.g), "g": st.g,
-        "gamma_s": st.gamma_s, "location": spec["location"],
-        "speed": spec["speed"], "froude": froude(spec["speed"], st.g), "angle_deg": spec["angle_deg"],
-        "radius": spec["radius"], "impactor_cohesion": spec["impactor_cohesion"],
+        "run_id": f"impact-{st.key}",
+        "bed_id": i["parent"],
+        "gravity": gravity_name(st.g),
+        "g": st.g,
+        "gamma_s": st.gamma_s,
+        "location": spec["location"],
+        "speed": spec["speed"],
+        "froude": froude(spec["speed"], st.g),
+        "angle_deg": spec["angle_deg"],
+        "radius": spec["radius"],
+        "impactor_cohesion": spec["impactor_cohesion"],
         **stage_groups(st, spec["radius"]),
-        "surface_height": i["surface_height"], "release_x": i["release_x"],
-        "release_z": i["release_z"], "u0": i["u0"], "w0": i["w0"], "dt": i["dt"], "rows": i["rows"],
-        "t_end": i["t_end"], "t_unit": i["t_unit"], "bed_ke_fraction": i["bed_ke_fraction"],
-        "bed_rest_rms": i["bed_rest_rms"], "wall_s": i["wall_s"],
+        "surface_height": i["surface_height"],
+        "release_x": i["release_x"],
+        "release_z": i["release_z"],
+        "u0": i["u0"],
+        "w0": i["w0"],
+        "dt": i["dt"],
+        "rows": i["rows"],
+        "t_end": i["t_end"],
+        "t_unit": i["t_unit"],
+        "bed_ke_fraction": i["bed_ke_fraction"],
+        "bed_rest_rms": i["bed_rest_rms"],
+        "wall_s": i["wall_s"],
     }
 
 
@@ -533,12 +652,22 @@ def control_divergence(stages: list[Stage], arms: dict[str, str], every: float =
                 continue
             other = scaled(st)
             n = min(len(ref), len(other))
-            diff = np.maximum.accumulate(np.maximum(np.abs(other["x"][:n].to_numpy() - ref["x"][:n].to_numpy()),
-                                                    np.abs(other["z"][:n].to_numpy() - ref["z"][:n].to_numpy())))
+            diff = np.maximum.accumulate(
+                np.maximum(
+                    np.abs(other["x"][:n].to_numpy() - ref["x"][:n].to_numpy()),
+                    np.abs(other["z"][:n].to_numpy() - ref["z"][:n].to_numpy()),
+                )
+            )
             step = max(1, int(round(every / max(float(ref["t"].iloc[1] - ref["t"].iloc[0]), 1e-12))))
             for k in range(0, n, step):
-                rows.append({"gravity": name, "bond_dem": bond_value if math.isfinite(bond_value) else None,
-                             "t_scaled": float(ref["t"].iloc[k]), "max_difference": float(diff[k])})
+                rows.append(
+                    {
+                        "gravity": name,
+                        "bond_dem": bond_value if math.isfinite(bond_value) else None,
+                        "t_scaled": float(ref["t"].iloc[k]),
+                        "max_difference": float(diff[k]),
+                    }
+                )
     return pd.DataFrame(rows, columns=["gravity", "bond_dem", "t_scaled", "max_difference"])
 
 
@@ -550,9 +679,14 @@ def similarity_groups_bond(st: Stage) -> float:
 
 def machine_record(command: str) -> dict:
     """Where and how an export was made: command, LAMMPS and Python versions, platform, date."""
-    return {"command": command, "lammps_version": lammps_version(), "python": sys.version.split()[0],
-            "platform": platform.platform(), "cpu_count": os.cpu_count(),
-            "date": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+    return {
+        "command": command,
+        "lammps_version": lammps_version(),
+        "python": sys.version.split()[0],
+        "platform": platform.platform(),
+        "cpu_count": os.cpu_count(),
+        "date": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    }
 
 
 def swap_folder(tmp: Path, out: Path) -> None:
@@ -562,5 +696,3 @@ def swap_folder(tmp: Path, out: Path) -> None:
         out.rename(old)
     tmp.rename(out)
     shutil.rmtree(old, ignore_errors=True)
-
-

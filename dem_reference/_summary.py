@@ -18,10 +18,23 @@ import pandas as pd
 from drft._errors import ParameterError
 from drft._outcome import CLASSIFIER_VERSION, OutcomeThresholds, classify
 
-__all__ = ["SURFACE_CONTACT_HEIGHT", "load_reference", "impact_outcome", "reference_summary", "bond_dem_values"]
+__all__ = [
+    "SURFACE_CONTACT_HEIGHT",
+    "load_reference",
+    "impact_outcome",
+    "reference_summary",
+    "bond_dem_values",
+]
 
-_TABLES = ("beds", "impact_runs", "impact_trajectories", "plate_runs", "plate_records", "tensile_runs",
-           "tensile_records")
+_TABLES = (
+    "beds",
+    "impact_runs",
+    "impact_trajectories",
+    "plate_runs",
+    "plate_records",
+    "tensile_runs",
+    "tensile_records",
+)
 #: Tables whose rows carry the DEM Bond number.
 _BOND_TABLES = ("beds", "impact_runs", "map_runs")
 #: Per-impact columns of `reference_summary` copied from `impact_runs.csv` where the export has them.
@@ -41,7 +54,9 @@ def bond_dem_values(df: pd.DataFrame) -> np.ndarray:
     """
     name = "bond_dem" if "bond_dem" in df.columns else "bond" if "bond" in df.columns else None
     if name is None:
-        raise ParameterError("table", f"columns {list(df.columns)[:6]}...", "a DEM run table with bond_dem (or bond)")
+        raise ParameterError(
+            "table", f"columns {list(df.columns)[:6]}...", "a DEM run table with bond_dem (or bond)"
+        )
     b = pd.to_numeric(df[name], errors="coerce").to_numpy(dtype=float)
     if "gamma_s" in df.columns:
         cohesionless = pd.to_numeric(df["gamma_s"], errors="coerce").to_numpy(dtype=float) == 0
@@ -55,14 +70,20 @@ def _read_csv(path: Path, parameter: str) -> pd.DataFrame:
     except (FileNotFoundError, pd.errors.EmptyDataError):
         return pd.DataFrame()
     except IsADirectoryError:
-        raise ParameterError(f"{parameter} ({path})", "a folder", "a CSV table of the DEM reference") from None
+        raise ParameterError(
+            f"{parameter} ({path})", "a folder", "a CSV table of the DEM reference"
+        ) from None
     except (pd.errors.ParserError, UnicodeDecodeError, ValueError) as exc:
         reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise ParameterError(f"{parameter} ({path})", f"an unreadable table ({reason})",
-                             "a CSV table of the DEM reference (as `drft dem reference` exports)") from None
+        raise ParameterError(
+            f"{parameter} ({path})",
+            f"an unreadable table ({reason})",
+            "a CSV table of the DEM reference (as `drft dem reference` exports)",
+        ) from None
     except OSError as exc:
-        raise ParameterError(f"{parameter} ({path})", f"an unreadable file ({exc.strerror or exc})",
-                             "a readable CSV table") from None
+        raise ParameterError(
+            f"{parameter} ({path})", f"an unreadable file ({exc.strerror or exc})", "a readable CSV table"
+        ) from None
 
 
 def _read_json(path: Path, parameter: str) -> dict:
@@ -71,11 +92,17 @@ def _read_json(path: Path, parameter: str) -> dict:
     try:
         obj = json.loads(path.read_text(encoding="utf-8"))
     except json.JSONDecodeError as exc:
-        raise ParameterError(f"{parameter} ({path})", f"invalid JSON (line {exc.lineno}, column {exc.colno})",
-                             "a provenance record of strict JSON (as `drft dem reference` exports)") from None
+        raise ParameterError(
+            f"{parameter} ({path})",
+            f"invalid JSON (line {exc.lineno}, column {exc.colno})",
+            "a provenance record of strict JSON (as `drft dem reference` exports)",
+        ) from None
     except (UnicodeDecodeError, OSError) as exc:
-        raise ParameterError(f"{parameter} ({path})", f"an unreadable file ({type(exc).__name__})",
-                             "a provenance record of UTF-8 JSON") from None
+        raise ParameterError(
+            f"{parameter} ({path})",
+            f"an unreadable file ({type(exc).__name__})",
+            "a provenance record of UTF-8 JSON",
+        ) from None
     if not isinstance(obj, dict):
         raise ParameterError(f"{parameter} ({path})", f"a JSON {type(obj).__name__}", "a JSON object")
     return obj
@@ -97,8 +124,13 @@ def load_reference(data_dir: Path, *, parameter: str = "data_dir") -> dict:
     """
     data_dir = Path(data_dir)
     if not data_dir.is_dir():
-        raise ParameterError(parameter, str(data_dir), "an existing folder of the DEM reference "
-                             "(a file)" if data_dir.exists() else "an existing folder of the DEM reference")
+        raise ParameterError(
+            parameter,
+            str(data_dir),
+            "an existing folder of the DEM reference (a file)"
+            if data_dir.exists()
+            else "an existing folder of the DEM reference",
+        )
     out = {name: _read_csv(data_dir / f"{name}.csv", parameter) for name in _TABLES}
     out["provenance"] = _read_json(data_dir / "provenance.json", parameter)
     # DEM behaviour maps (`drft dem map`), exported on their own into maps/.
@@ -122,9 +154,13 @@ def load_reference(data_dir: Path, *, parameter: str = "data_dir") -> dict:
 SURFACE_CONTACT_HEIGHT = 2.88e-3
 
 
-def impact_outcome(traj: pd.DataFrame, radius: float, g: float,
-                   thresholds: OutcomeThresholds = OutcomeThresholds(),
-                   surface_contact_height: float = SURFACE_CONTACT_HEIGHT) -> str:
+def impact_outcome(
+    traj: pd.DataFrame,
+    radius: float,
+    g: float,
+    thresholds: OutcomeThresholds = OutcomeThresholds(),
+    surface_contact_height: float = SURFACE_CONTACT_HEIGHT,
+) -> str:
     """Outcome of one DEM trajectory (columns as in `trajectory.csv`) by the shared classifier.
 
     Contact with the surface: a non-zero contact count averaged over the output interval
@@ -135,9 +171,16 @@ def impact_outcome(traj: pd.DataFrame, radius: float, g: float,
     bottom = traj["z"].to_numpy() - radius
     contact = (traj["contacts"].to_numpy() > 0) & (bottom < surface_contact_height)
     return classify(
-        traj["x"].to_numpy(), bottom, contact,
-        traj["u"].to_numpy(), traj["w"].to_numpy(), radius=radius, g=g, t=traj["t"].to_numpy(),
-        omega=traj["omega"].to_numpy() if "omega" in traj else None, thresholds=thresholds,
+        traj["x"].to_numpy(),
+        bottom,
+        contact,
+        traj["u"].to_numpy(),
+        traj["w"].to_numpy(),
+        radius=radius,
+        g=g,
+        t=traj["t"].to_numpy(),
+        omega=traj["omega"].to_numpy() if "omega" in traj else None,
+        thresholds=thresholds,
     )
 
 
@@ -148,7 +191,9 @@ def _plain(v):
     return v
 
 
-def reference_summary(data_dir: Path, restitution_speeds=(0.01, 0.1, 1.0), *, parameter: str = "data_dir") -> dict:
+def reference_summary(
+    data_dir: Path, restitution_speeds=(0.01, 0.1, 1.0), *, parameter: str = "data_dir"
+) -> dict:
     """What the bundled reference holds: impacts with outcomes, beds, plates, tensile tests.
 
     Per impact: where and how it ran, `bond_dem` (the DEM Bond number rho g a^2 / gamma_s,
@@ -170,20 +215,32 @@ def reference_summary(data_dir: Path, restitution_speeds=(0.01, 0.1, 1.0), *, pa
     impacts = []
     for _, r in runs.iterrows():
         t = traj[traj["run_id"] == r["run_id"]] if len(traj) else traj
-        impacts.append({
-            "run_id": r["run_id"], "gravity": r["gravity"], "g": float(r["g"]), "bond_dem": float(r["bond_dem"]),
-            "gamma_s": float(r["gamma_s"]), "location": float(r["location"]), "froude": float(r["froude"]),
-            "angle_deg": float(r["angle_deg"]),
-            "outcome": impact_outcome(t, float(r["radius"]), float(r["g"])) if len(t) else None,
-            "classifier": CLASSIFIER_VERSION, "rows": int(len(t)), "t_end": float(r["t_end"]),
-            "max_depth": float(max(0.0, np.max(r["radius"] - t["z"]))) if len(t) else math.nan,
-            "wall_s": float(r.get("wall_s", math.nan)),
-            **{k: (_plain(r[k]) if k in r.index else None) for k in IMPACT_GROUPS},
-        })
+        impacts.append(
+            {
+                "run_id": r["run_id"],
+                "gravity": r["gravity"],
+                "g": float(r["g"]),
+                "bond_dem": float(r["bond_dem"]),
+                "gamma_s": float(r["gamma_s"]),
+                "location": float(r["location"]),
+                "froude": float(r["froude"]),
+                "angle_deg": float(r["angle_deg"]),
+                "outcome": impact_outcome(t, float(r["radius"]), float(r["g"])) if len(t) else None,
+                "classifier": CLASSIFIER_VERSION,
+                "rows": int(len(t)),
+                "t_end": float(r["t_end"]),
+                "max_depth": float(max(0.0, np.max(r["radius"] - t["z"]))) if len(t) else math.nan,
+                "wall_s": float(r.get("wall_s", math.nan)),
+                **{k: (_plain(r[k]) if k in r.index else None) for k in IMPACT_GROUPS},
+            }
+        )
     beds = []
     for _, b in ref["beds"].iterrows():
-        row = {k: _plain(b[k]) for k in ("bed_id", "gravity", "g", "gamma_s", "n_grains", "packing_fraction",
-                                         "surface_height") if k in b.index}
+        row = {
+            k: _plain(b[k])
+            for k in ("bed_id", "gravity", "g", "gamma_s", "n_grains", "packing_fraction", "surface_height")
+            if k in b.index
+        }
         row.update({k: (_plain(b[k]) if k in b.index else None) for k in BED_REST})
         beds.append(row)
     restitution = {}

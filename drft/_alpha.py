@@ -26,7 +26,9 @@ LI2013_COEFFICIENTS: dict[str, dict[tuple[int, int], float]] = {
 
 
 def _series(beta, gamma, cos_coeffs, sin_coeffs):
-    out = jnp.zeros(jnp.broadcast_shapes(jnp.shape(beta), jnp.shape(gamma)), dtype=jnp.result_type(beta, float))
+    out = jnp.zeros(
+        jnp.broadcast_shapes(jnp.shape(beta), jnp.shape(gamma)), dtype=jnp.result_type(beta, float)
+    )
     for (m, n), value in cos_coeffs.items():
         out = out + value * jnp.cos(2 * m * beta + n * gamma)
     for (m, n), value in sin_coeffs.items():

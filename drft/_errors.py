@@ -95,9 +95,7 @@ def check_range(
     Bools and strings are refused; an infinite bound (`math.inf`) only means "unbounded":
     the value itself must be finite.
     """
-    accepted = (
-        f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'} {unit}".rstrip()
-    )
+    accepted = f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'} {unit}".rstrip()
     x = _as_float(name, value, accepted)
     ok_lo = x > lo if lo_open else x >= lo
     ok_hi = x < hi if hi_open else x <= hi

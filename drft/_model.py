@@ -52,8 +52,11 @@ class Impactor(eqx.Module):
         if not math.isfinite(area):
             raise ParameterError("radius", self.radius, "> 0 m with a finite disc area pi radius^2")
         if not math.isfinite(density * area):
-            raise ParameterError("density", self.density,
-                                 f"> 0 kg/m^3 with a finite mass per length density pi radius^2 (radius {radius:g} m)")
+            raise ParameterError(
+                "density",
+                self.density,
+                f"> 0 kg/m^3 with a finite mass per length density pi radius^2 (radius {radius:g} m)",
+            )
 
     @property
     def mass(self) -> float:
@@ -158,5 +161,3 @@ class SolverSettings(eqx.Module):
         check_positive("rest_speed", self.rest_speed)
         check_positive("escape_height", self.escape_height)
         check_range("cohesion_depth", self.cohesion_depth, 0.0, 1.0)
-
-

@@ -40,8 +40,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["N_FLIGHTS", "N_OBS", "DECISIONS", "Flight", "Observables", "initial_observations", "observe_step",
-           "observables_si"]
+__all__ = [
+    "N_FLIGHTS",
+    "N_OBS",
+    "DECISIONS",
+    "Flight",
+    "Observables",
+    "initial_observations",
+    "observe_step",
+    "observables_si",
+]
 
 #: Flights recorded in detail (all of them are counted).
 N_FLIGHTS = 4
@@ -69,7 +77,12 @@ def initial_observations(y0) -> np.ndarray:
 
 def _tsit5_poly(s):
     """Tsit5's dense-output weights b_1..b_7 at the normalised times s (shape (7,) + s.shape)."""
-    b1 = -1.0530884977290216 * s * (s - 1.3299890189751412) * (s**2 - 1.4364028541716351 * s + 0.7139816917074209)
+    b1 = (
+        -1.0530884977290216
+        * s
+        * (s - 1.3299890189751412)
+        * (s**2 - 1.4364028541716351 * s + 0.7139816917074209)
+    )
     b2 = 0.1017 * s**2 * (s**2 - 2.1966568338249754 * s + 1.2949852507374631)
     b3 = 2.490627285651252793 * s**2 * (s**2 - 2.38535645472061657 * s + 1.57803468208092486)
     b4 = -16.54810288924490272 * (s - 1.21712927295533244) * (s - 0.61620406037800089) * s**2
@@ -162,11 +175,13 @@ def observe_step(t0, t1, y0, y1, k, o, thr):
 
     beyond = lambda x: x - x_c > crater  # noqa: E731
     b1 = y1[1] - 1.0
-    cand = jnp.stack([
-        jnp.where(ex & (b_e >= -tol) & (b_e < 0) & low(y_e), t_e, jnp.inf),
-        jnp.where((to | (down & contacted0)) & beyond(y_s[0]) & low(y_s), t_s, jnp.inf),
-        jnp.where(contacted & (b1 < 0) & (b1 >= -tol) & beyond(y1[0]) & low(y1), t1, jnp.inf),
-    ])
+    cand = jnp.stack(
+        [
+            jnp.where(ex & (b_e >= -tol) & (b_e < 0) & low(y_e), t_e, jnp.inf),
+            jnp.where((to | (down & contacted0)) & beyond(y_s[0]) & low(y_s), t_s, jnp.inf),
+            jnp.where(contacted & (b1 < 0) & (b1 >= -tol) & beyond(y1[0]) & low(y1), t1, jnp.inf),
+        ]
+    )
     t_roll = jnp.min(cand)
     ric = to & (apex >= h_air) & beyond(x_land)
     # The first of a roll-out and a ricochet (a flight of apex >= airborne_height landing
@@ -243,10 +258,16 @@ def observables_si(o, radius: float, g: float) -> Observables:
         t_to, x_to, apex, t_l, x_l = o[FL0 + 5 * j : FL0 + 5 * j + 5]
         flights.append(Flight(t_to * tu, x_to * a, apex * a, t_l * tu, x_l * a))
     return Observables(
-        t_contact=float(o[T_C] * tu), x_contact=float(o[X_C] * a),
-        max_depth=float(max(0.0, (1.0 - o[Z_MIN]) * a)), t_deepest=float(o[T_ZMIN] * tu),
-        x_deepest=float(o[X_ZMIN] * a), t_exit=float(o[T_EXIT] * tu), bottom_exit=float(o[B_EXIT] * a),
+        t_contact=float(o[T_C] * tu),
+        x_contact=float(o[X_C] * a),
+        max_depth=float(max(0.0, (1.0 - o[Z_MIN]) * a)),
+        t_deepest=float(o[T_ZMIN] * tu),
+        x_deepest=float(o[X_ZMIN] * a),
+        t_exit=float(o[T_EXIT] * tu),
+        bottom_exit=float(o[B_EXIT] * a),
         t_rolled=float(o[T_ROLL] * tu),
-        decided=DECISIONS[int(o[DECIDED])], t_decided=float(o[T_DEC] * tu), flights=tuple(flights),
+        decided=DECISIONS[int(o[DECIDED])],
+        t_decided=float(o[T_DEC] * tu),
+        flights=tuple(flights),
         n_flights=int(o[N_FL]),
     )

@@ -41,7 +41,14 @@ import numpy as np
 
 from ._errors import ParameterError, check_positive, check_range
 
-__all__ = ["CLASSIFIER_VERSION", "OUTCOMES", "OutcomeThresholds", "classify", "classify_observed", "outcome_margins"]
+__all__ = [
+    "CLASSIFIER_VERSION",
+    "OUTCOMES",
+    "OutcomeThresholds",
+    "classify",
+    "classify_observed",
+    "outcome_margins",
+]
 
 OUTCOMES = ("full-stop", "roll-out", "ricochet", "unresolved")
 #: Name of the rules in this module; recorded with every exported outcome.
@@ -84,7 +91,9 @@ class OutcomeThresholds:
     def __post_init__(self):
         check_positive("crater_length", self.crater_length)
         check_positive("airborne_height", self.airborne_height)
-        check_range("surface_tolerance", self.surface_tolerance, 0.0, self.airborne_height, hi_open=True, unit="a")
+        check_range(
+            "surface_tolerance", self.surface_tolerance, 0.0, self.airborne_height, hi_open=True, unit="a"
+        )
         check_positive("rest_speed", self.rest_speed)
         check_positive("rest_window", self.rest_window)
         check_positive("rest_spread", self.rest_spread)
@@ -93,7 +102,9 @@ class OutcomeThresholds:
 
     def as_array(self) -> np.ndarray:
         """(crater_length, airborne_height, surface_tolerance, trapped) for the solver."""
-        return np.array([self.crater_length, self.airborne_height, self.surface_tolerance, float(self.trapped)])
+        return np.array(
+            [self.crater_length, self.airborne_height, self.surface_tolerance, float(self.trapped)]
+        )
 
 
 def classify(
@@ -199,8 +210,12 @@ def classify_observed(obs, status: str, final, thresholds: OutcomeThresholds = O
 
     obs = np.asarray(obs, dtype=float)
     final = np.asarray(final, dtype=float)
-    if (status in ("max_steps", "failed") or not np.all(np.isfinite(final[:6])) or not obs[CONTACT] > 0
-            or not np.isfinite(obs[DECIDED])):
+    if (
+        status in ("max_steps", "failed")
+        or not np.all(np.isfinite(final[:6]))
+        or not obs[CONTACT] > 0
+        or not np.isfinite(obs[DECIDED])
+    ):
         return "unresolved"
     decided = DECISIONS[int(obs[DECIDED])]
     if decided is not None:

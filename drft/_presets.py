@@ -149,7 +149,9 @@ def speed_from_froude(fr: float, g: float, a: float = IMPACTOR_RADIUS) -> float:
     g, a = _sizes(g, a)
     v = fr * math.sqrt(g * a)
     if not math.isfinite(v):
-        raise ParameterError("froude", fr, f"> 0 with a finite speed Fr sqrt(g a) (g = {g:g} m/s^2, a = {a:g} m)")
+        raise ParameterError(
+            "froude", fr, f"> 0 with a finite speed Fr sqrt(g a) (g = {g:g} m/s^2, a = {a:g} m)"
+        )
     return v
 
 
@@ -168,9 +170,7 @@ def _material(g, a, rho) -> tuple[float, float, float]:
     return g, a, check_positive("density", rho, "kg/m^3")
 
 
-def bond(
-    gamma_s: float, g: float, a: float = IMPACTOR_RADIUS, rho: float = GRAIN_DENSITY
-) -> float:
+def bond(gamma_s: float, g: float, a: float = IMPACTOR_RADIUS, rho: float = GRAIN_DENSITY) -> float:
     """The DEM's Bond number Bo = rho g a^2 / gamma_s [-]; infinite for gamma_s = 0 [J/m^2].
 
     Raises:
@@ -183,9 +183,7 @@ def bond(
     return rho * g * a**2 / gamma_s
 
 
-def gamma_s_from_bond(
-    bo: float, g: float, a: float = IMPACTOR_RADIUS, rho: float = GRAIN_DENSITY
-) -> float:
+def gamma_s_from_bond(bo: float, g: float, a: float = IMPACTOR_RADIUS, rho: float = GRAIN_DENSITY) -> float:
     """Surface energy density gamma_s = rho g a^2 / Bo [J/m^2]; 0 for Bo = inf.
 
     Raises:

@@ -30,8 +30,16 @@ from ._solver import (
     make_solver,
 )
 
-__all__ = ["Trajectory", "BatchResult", "simulate", "simulate_batch", "solver_for", "drft_contact", "classify_drft",
-           "MAX_ROWS"]
+__all__ = [
+    "Trajectory",
+    "BatchResult",
+    "simulate",
+    "simulate_batch",
+    "solver_for",
+    "drft_contact",
+    "classify_drft",
+    "MAX_ROWS",
+]
 
 #: Concurrent parts of a batch without samples (`DRFT_THREADS`, default: up to 2 cores).
 _POOL_THREADS = int(os.environ.get("DRFT_THREADS", min(2, os.cpu_count() or 1)))
@@ -40,8 +48,14 @@ MAX_ROWS = 1_000_000
 
 
 @functools.lru_cache(maxsize=32)
-def solver_for(alpha_model: str | Callable, settings: SolverSettings, dense: bool = False,
-               stop_when_decided: bool = False, samples: bool = True, rows: bool = False):
+def solver_for(
+    alpha_model: str | Callable,
+    settings: SolverSettings,
+    dense: bool = False,
+    stop_when_decided: bool = False,
+    samples: bool = True,
+    rows: bool = False,
+):
     """The jitted single-trajectory solver (`dense`), its vmapped batch version, or (`rows`)
     the solver that also evaluates `settings.n_save` rows over the trajectory (cached).
 
@@ -53,7 +67,9 @@ def solver_for(alpha_model: str | Callable, settings: SolverSettings, dense: boo
     """
     if rows:
         return _rows_solver(alpha_model, settings, stop_when_decided)
-    solve = make_solver(alpha_model, settings, dense=dense, stop_when_decided=stop_when_decided, samples=samples)
+    solve = make_solver(
+        alpha_model, settings, dense=dense, stop_when_decided=stop_when_decided, samples=samples
+    )
     return solve if dense else jax.jit(jax.vmap(solve, in_axes=(0, 0, 0, None)))
 
 
@@ -73,8 +89,11 @@ def _rows_solver(alpha_model, settings: SolverSettings, stop_when_decided: bool)
         try:
             return _exported(fn, cache, ("rows", alpha_model, repr(settings), bool(stop_when_decided)))
         except Exception as exc:  # noqa: BLE001 - any failure only costs the tracing time
-            warnings.warn(f"drft: the solver could not be cached ({type(exc).__name__}: {exc}); tracing it",
-                          RuntimeWarning, stacklevel=3)
+            warnings.warn(
+                f"drft: the solver could not be cached ({type(exc).__name__}: {exc}); tracing it",
+                RuntimeWarning,
+                stacklevel=3,
+            )
     return fn
 
 
@@ -95,8 +114,18 @@ def _exported(fn, folder: str, what: tuple):
     import diffrax
 
     here = os.path.dirname(__file__)
-    h = hashlib.sha256(repr((what, jax.__version__, diffrax.__version__, eqx.__version__,
-                             os.environ.get("EQX_ON_ERROR"), jax.config.jax_enable_x64)).encode())
+    h = hashlib.sha256(
+        repr(
+            (
+                what,
+                jax.__version__,
+                diffrax.__version__,
+                eqx.__version__,
+                os.environ.get("EQX_ON_ERROR"),
+                jax.config.jax_enable_x64,
+            )
+        ).encode()
+    )
     for name in _SOLVER_SOURCES:
         with open(os.path.join(here, name), "rb") as f:
             h.update(f.read())
@@ -105,8 +134,12 @@ def _exported(fn, folder: str, what: tuple):
         with open(path, "rb") as f:
             exp = jax.export.deserialize(bytearray(f.read()))
     else:
-        specs = (jax.ShapeDtypeStruct((8,), jnp.float64), jax.ShapeDtypeStruct((N_OBS,), jnp.float64),
-                 jax.ShapeDtypeStruct((3,), jnp.float64), jax.ShapeDtypeStruct((4,), jnp.float64))
+        specs = (
+            jax.ShapeDtypeStruct((8,), jnp.float64),
+            jax.ShapeDtypeStruct((N_OBS,), jnp.float64),
+            jax.ShapeDtypeStruct((3,), jnp.float64),
+            jax.ShapeDtypeStruct((4,), jnp.float64),
+        )
         exp = jax.export.export(fn)(*specs)
         data = exp.serialize()
         os.makedirs(folder, exist_ok=True)
@@ -189,12 +222,22 @@ def drft_contact(state, wetted, radius: float) -> np.ndarray:
     return touched | (state[:, 1] - radius < 0)
 
 
-def classify_drft(t, state, wetted, radius: float, g: float, status: str, thresholds: OutcomeThresholds) -> str:
+def classify_drft(
+    t, state, wetted, radius: float, g: float, status: str, thresholds: OutcomeThresholds
+) -> str:
     """The shared sampled classifier applied to the rows of a DRFT trajectory (for
     comparisons; DRFT outcomes come from `classify_observed` on the continuous solution)."""
     return classify(
-        state[:, 0], state[:, 1] - radius, drft_contact(state, wetted, radius), state[:, 3], state[:, 4],
-        radius=radius, g=g, t=t, omega=state[:, 5], finished=status not in ("max_steps", "failed"),
+        state[:, 0],
+        state[:, 1] - radius,
+        drft_contact(state, wetted, radius),
+        state[:, 3],
+        state[:, 4],
+        radius=radius,
+        g=g,
+        t=t,
+        omega=state[:, 5],
+        finished=status not in ("max_steps", "failed"),
         thresholds=thresholds,
     )
 
@@ -203,7 +246,9 @@ def _sample_times(t_end: float, n_rows: int, dt: float | None) -> np.ndarray:
     if dt is None:
         return np.linspace(0.0, t_end, n_rows)
     if t_end / dt + 1 > MAX_ROWS:
-        raise ParameterError("dt", dt, f">= {t_end / (MAX_ROWS - 1):.3g} (at most {MAX_ROWS} rows for this trajectory)")
+        raise ParameterError(
+            "dt", dt, f">= {t_end / (MAX_ROWS - 1):.3g} (at most {MAX_ROWS} rows for this trajectory)"
+        )
     ts = np.arange(int(math.floor(t_end / dt)) + 1) * dt
     if t_end - ts[-1] > 1e-9 * dt:
         ts = np.append(ts, t_end)
@@ -268,15 +313,25 @@ def simulate(
     stat = STATUS[int(status)]
     # A non-finite number anywhere in the solution (equinox's runtime checks, where they are
     # turned into NaN by EQX_ON_ERROR=nan, say so that way) fails the trajectory: no outcome.
-    if stat != "failed" and not (np.isfinite(float(t_end)) and np.all(np.isfinite(ys)) and np.all(np.isfinite(y_end))):
+    if stat != "failed" and not (
+        np.isfinite(float(t_end)) and np.all(np.isfinite(ys)) and np.all(np.isfinite(y_end))
+    ):
         stat = STATUS[5]
     ys[-1] = y_end
     ys[0] = y0
     t, state, work, wetted = _to_si(ts, ys, a, g)
     mass = impactor.mass
     return Trajectory(
-        t=t, state=state, work=work * mass * g * a, status=stat, n_steps=int(n), radius=a, g=g, mass=mass,
-        outcome=classify_observed(obs, stat, y_end, thresholds), observables=observables_si(obs, a, g),
+        t=t,
+        state=state,
+        work=work * mass * g * a,
+        status=stat,
+        n_steps=int(n),
+        radius=a,
+        g=g,
+        mass=mass,
+        outcome=classify_observed(obs, stat, y_end, thresholds),
+        observables=observables_si(obs, a, g),
         wetted=wetted,
     )
 
@@ -353,8 +408,9 @@ def simulate_batch(
     order = np.asarray(order)
     thr = jnp.asarray(thresholds.as_array())
     if not samples:
-        return _pool_batch(y0, o0, (ka, kl, kc), order, alpha_model, settings, thr, stop_when_decided, chunk,
-                           progress)
+        return _pool_batch(
+            y0, o0, (ka, kl, kc), order, alpha_model, settings, thr, stop_when_decided, chunk, progress
+        )
     batched = solver_for(alpha_model, settings, False, bool(stop_when_decided), bool(samples))
     n_out = settings.n_save + 1 if samples else 2
     ts = np.full((b, n_out), np.nan)
@@ -378,12 +434,16 @@ def simulate_batch(
 
 
 @functools.lru_cache(maxsize=32)
-def pool_solver_for(alpha_model: str | Callable, settings: SolverSettings, stop_when_decided: bool, width: int):
+def pool_solver_for(
+    alpha_model: str | Callable, settings: SolverSettings, stop_when_decided: bool, width: int
+):
     """The jitted refilling batch solver (`drft._solver.make_pool_solver`), cached."""
     return make_pool_solver(alpha_model, settings, stop_when_decided=stop_when_decided, width=width)
 
 
-def _pool_batch(y0, o0, ks, order, alpha_model, settings, thr, stop_when_decided, width, progress) -> BatchResult:
+def _pool_batch(
+    y0, o0, ks, order, alpha_model, settings, thr, stop_when_decided, width, progress
+) -> BatchResult:
     """`simulate_batch` without samples: one call of the refilling solver, rows in `order`."""
     b = len(y0)
     solve = pool_solver_for(alpha_model, settings, bool(stop_when_decided), int(width))
@@ -410,5 +470,10 @@ def _pool_batch(y0, o0, ks, order, alpha_model, settings, thr, stop_when_decided
     inv[order] = np.arange(b)
     if progress is not None:
         progress(b, b)
-    return BatchResult(ts=np.stack([np.zeros(b), t_end[inv]], axis=1), ys=np.stack([y0, y_end[inv]], axis=1),
-                       status=status[inv].astype(int), n_steps=steps[inv].astype(int), obs=obs[inv])
+    return BatchResult(
+        ts=np.stack([np.zeros(b), t_end[inv]], axis=1),
+        ys=np.stack([y0, y_end[inv]], axis=1),
+        status=status[inv].astype(int),
+        n_steps=steps[inv].astype(int),
+        obs=obs[inv],
+    )

@@ -244,8 +244,9 @@ class _ObservedTsit5(diffrax.Tsit5):
     """
 
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
-        y1, y_error, dense_info, solver_state, result = super().step(terms, t0, t1, y0, args, solver_state,
-                                                                     made_jump)
+        y1, y_error, dense_info, solver_state, result = super().step(
+            terms, t0, t1, y0, args, solver_state, made_jump
+        )
         o1 = observe_step(t0, t1, y0[0], y1[0], dense_info["k"][0], y0[1], args[1])
         return (y1[0], o1), (y_error[0], jnp.zeros_like(o1)), dense_info, solver_state, result
 
@@ -254,8 +255,14 @@ def _physical_norm(tree):
     return optx.rms_norm(tree[0])
 
 
-def make_solver(alpha_model: str | Callable, settings: SolverSettings, *, dense: bool = False,
-                stop_when_decided: bool = False, samples: bool = True):
+def make_solver(
+    alpha_model: str | Callable,
+    settings: SolverSettings,
+    *,
+    dense: bool = False,
+    stop_when_decided: bool = False,
+    samples: bool = True,
+):
     """A jitted solver for one dimensionless trajectory (vmap it for batches).
 
     `solve(y0, obs0, k, thr)`: `y0` the (8,) initial state, `obs0` its latched vector
@@ -302,13 +309,24 @@ def make_solver(alpha_model: str | Callable, settings: SolverSettings, *, dense:
     elif not samples:
         saveat = diffrax.SaveAt(t1=True)
     else:
-        saveat = diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=grid, fn=lambda t, y, args: y[0]),
-                                      diffrax.SubSaveAt(t1=True)])
+        saveat = diffrax.SaveAt(
+            subs=[diffrax.SubSaveAt(ts=grid, fn=lambda t, y, args: y[0]), diffrax.SubSaveAt(t1=True)]
+        )
 
     def _solve(y0, obs0, k, thr):
         sol = diffrax.diffeqsolve(
-            term, solver, 0.0, settings.t_max, DT0, (y0, obs0), args=(k, thr), saveat=saveat,
-            stepsize_controller=controller, event=event, max_steps=settings.max_steps, throw=False,
+            term,
+            solver,
+            0.0,
+            settings.t_max,
+            DT0,
+            (y0, obs0),
+            args=(k, thr),
+            saveat=saveat,
+            stepsize_controller=controller,
+            event=event,
+            max_steps=settings.max_steps,
+            throw=False,
         )
         mask = sol.event_mask
         rest, esc = mask[0], mask[1]
@@ -320,8 +338,9 @@ def make_solver(alpha_model: str | Callable, settings: SolverSettings, *, dense:
             (ts, ys), (t_fin, (y_fin, o_fin)) = (sol.ts[0], sol.ys[0]), (sol.ts[1], sol.ys[1])
             t_end, y_end, obs = t_fin[-1], y_fin[-1], o_fin[-1]
         broken = ~jnp.all(jnp.isfinite(y_end))
-        status = jnp.where(broken, 5, jnp.where(failed, 3, jnp.where(rest, 0, jnp.where(
-            esc, 1, jnp.where(dec, 4, 2)))))
+        status = jnp.where(
+            broken, 5, jnp.where(failed, 3, jnp.where(rest, 0, jnp.where(esc, 1, jnp.where(dec, 4, 2))))
+        )
         if dense:
             return t_end, y_end, status, sol.stats["num_steps"], obs, sol.interpolation
         if not samples:
@@ -358,12 +377,14 @@ def _status(broken, out_of_steps, mask, stop_when_decided: bool):
     """The status code (`STATUS`) from the end of a solve: failed > max_steps > events > t_max."""
     rest, esc = mask[0], mask[1]
     dec = mask[2] if stop_when_decided else False
-    return jnp.where(broken, 5, jnp.where(out_of_steps, 3, jnp.where(rest, 0, jnp.where(
-        esc, 1, jnp.where(dec, 4, 2)))))
+    return jnp.where(
+        broken, 5, jnp.where(out_of_steps, 3, jnp.where(rest, 0, jnp.where(esc, 1, jnp.where(dec, 4, 2))))
+    )
 
 
-def make_pool_solver(alpha_model: str | Callable, settings: SolverSettings, *, stop_when_decided: bool = False,
-                     width: int = 64):
+def make_pool_solver(
+    alpha_model: str | Callable, settings: SolverSettings, *, stop_when_decided: bool = False, width: int = 64
+):
     """A jitted solver for a whole batch of trajectories, without samples (end states only).
 
     `solve(y0, obs0, k, thr, n)`: `y0` (B, 8) initial states, `obs0` (B, N_OBS) latched
@@ -400,8 +421,9 @@ def make_pool_solver(alpha_model: str | Callable, settings: SolverSettings, *, s
         args = (k, thr)
         y1, y_err, _, fsal1, _ = solver.step(term, tprev, tnext, y, args, fsal, False)
         y_err = jax.tree_util.tree_map(lambda e: jnp.where(jnp.isnan(e), jnp.inf, e), y_err)
-        keep, tp, tn, _, _, _ = controller.adapt_step_size(tprev, tnext, y, y1, args, y_err, error_order,
-                                                            (jnp.ones(()), jnp.ones(()), False))
+        keep, tp, tn, _, _, _ = controller.adapt_step_size(
+            tprev, tnext, y, y1, args, y_err, error_order, (jnp.ones(()), jnp.ones(()), False)
+        )
         tp = jnp.minimum(tp, t1)
         tn = jnp.where(tn > t1_floor, jnp.where(keep, t1, tp + 0.5 * (t1 - tp)), tn)
         y1 = jax.tree_util.tree_map(lambda a, b: jnp.where(keep, a, b), y1, y)
@@ -432,8 +454,13 @@ def make_pool_solver(alpha_model: str | Callable, settings: SolverSettings, *, s
         w = min(width, b)
         first = jnp.arange(w, dtype=jnp.int32)
         slots, idx = fresh(first, y0, obs0, first < n)
-        out = (jnp.full(b, jnp.nan), jnp.full((b, 8), jnp.nan), jnp.full(b, 5, jnp.int32), jnp.zeros(b, jnp.int32),
-               jnp.full(obs0.shape, jnp.nan))
+        out = (
+            jnp.full(b, jnp.nan),
+            jnp.full((b, 8), jnp.nan),
+            jnp.full(b, 5, jnp.int32),
+            jnp.zeros(b, jnp.int32),
+            jnp.full(obs0.shape, jnp.nan),
+        )
 
         def cond(carry):
             return jnp.any(carry[1] >= 0)
@@ -449,15 +476,20 @@ def make_pool_solver(alpha_model: str | Callable, settings: SolverSettings, *, s
             """Write the finished slots' results, give them the next rows of the queue."""
             tgt = jnp.where(done, idx, b)  # out of range: dropped
             tp, _, (yy, oo), _, steps = slots
-            out = (out[0].at[tgt].set(tp, mode="drop"), out[1].at[tgt].set(yy, mode="drop"),
-                   out[2].at[tgt].set(status.astype(jnp.int32), mode="drop"),
-                   out[3].at[tgt].set(steps, mode="drop"), out[4].at[tgt].set(oo, mode="drop"))
+            out = (
+                out[0].at[tgt].set(tp, mode="drop"),
+                out[1].at[tgt].set(yy, mode="drop"),
+                out[2].at[tgt].set(status.astype(jnp.int32), mode="drop"),
+                out[3].at[tgt].set(steps, mode="drop"),
+                out[4].at[tgt].set(oo, mode="drop"),
+            )
             rank = jnp.cumsum(done, dtype=jnp.int32) - 1
             rows = jnp.where(done, nxt + rank, 0)
             valid = done & (rows < n)
             new, new_idx = fresh(jnp.minimum(rows, b - 1), y0, obs0, valid)
             slots = jax.tree_util.tree_map(
-                lambda a, c: jnp.where(done.reshape((-1,) + (1,) * (a.ndim - 1)), c, a), slots, new)
+                lambda a, c: jnp.where(done.reshape((-1,) + (1,) * (a.ndim - 1)), c, a), slots, new
+            )
             idx = jnp.where(done, new_idx, idx)
             return slots, idx, nxt + jnp.sum(done, dtype=jnp.int32), out
 

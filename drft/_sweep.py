@@ -122,8 +122,14 @@ def sweep(
             if froudes is None:
                 speeds = [froude_scaled_speed(v, g) for v in speeds_earth]
             else:
-                speeds = [speed_from_froude(check_range("froude", f, 0.0, math.inf, lo_open=True, hi_open=True), g,
-                                            impactor.radius) for f in froudes]
+                speeds = [
+                    speed_from_froude(
+                        check_range("froude", f, 0.0, math.inf, lo_open=True, hi_open=True),
+                        g,
+                        impactor.radius,
+                    )
+                    for f in froudes
+                ]
             for v in speeds:
                 for ang in angles_deg:
                     rows.append((g, v, ang, c_here))
@@ -137,30 +143,60 @@ def sweep(
             groups[g, c] = (float(q.k_alpha), float(q.k_lam), float(q.k_coh))
     kq = np.array([groups[g, c] for g, _, _, c in rows])
     k = Coefficients(kq[:, 0], kq[:, 1], kq[:, 2])
-    order = _queue_order(y0, kq[:, 2]) if not samples else np.lexsort((np.hypot(y0[:, 3], y0[:, 4]), kq[:, 2]))
-    batch = simulate_batch(y0, k, alpha_model=medium.alpha_model, settings=settings, thresholds=thresholds,
-                           stop_when_decided=stop_when_decided, samples=samples, chunk=chunk, order=order, progress=progress)
+    order = (
+        _queue_order(y0, kq[:, 2]) if not samples else np.lexsort((np.hypot(y0[:, 3], y0[:, 4]), kq[:, 2]))
+    )
+    batch = simulate_batch(
+        y0,
+        k,
+        alpha_model=medium.alpha_model,
+        settings=settings,
+        thresholds=thresholds,
+        stop_when_decided=stop_when_decided,
+        samples=samples,
+        chunk=chunk,
+        order=order,
+        progress=progress,
+    )
     a = impactor.radius
     n = len(rows)
     final = batch.final
     g_arr = arr[:, 0]
     tu = np.sqrt(a / g_arr)
     status = np.array([STATUS[int(s)] for s in batch.status], dtype=object)
-    outcome = np.array([classify_observed(batch.obs[i], status[i], final[i], thresholds) for i in range(n)],
-                       dtype=object)
+    outcome = np.array(
+        [classify_observed(batch.obs[i], status[i], final[i], thresholds) for i in range(n)], dtype=object
+    )
     margin = np.array([outcome_margins(batch.obs[i], final[i], thresholds)["margin"] for i in range(n)])
     o = batch.obs
     return SweepResult(
-        g=g_arr, speed=arr[:, 1], froude=arr[:, 1] / np.sqrt(g_arr * a), angle_deg=arr[:, 2],
-        cohesion=arr[:, 3], outcome=outcome, status=status, n_steps=batch.n_steps, radius=a, batch=batch,
-        t_end=np.nanmax(batch.ts, axis=1) * tu, max_depth=np.maximum(0.0, (1.0 - o[:, Z_MIN]) * a),
-        x_final=final[:, 0] * a, z_final=final[:, 1] * a, x_contact=o[:, X_C] * a, t_contact=o[:, T_C] * tu,
-        t_exit=o[:, T_EXIT] * tu, bottom_exit=o[:, B_EXIT] * a, t_decided=o[:, T_DEC] * tu,
-        n_flights=o[:, N_FL].astype(int), margin=margin,
+        g=g_arr,
+        speed=arr[:, 1],
+        froude=arr[:, 1] / np.sqrt(g_arr * a),
+        angle_deg=arr[:, 2],
+        cohesion=arr[:, 3],
+        outcome=outcome,
+        status=status,
+        n_steps=batch.n_steps,
+        radius=a,
+        batch=batch,
+        t_end=np.nanmax(batch.ts, axis=1) * tu,
+        max_depth=np.maximum(0.0, (1.0 - o[:, Z_MIN]) * a),
+        x_final=final[:, 0] * a,
+        z_final=final[:, 1] * a,
+        x_contact=o[:, X_C] * a,
+        t_contact=o[:, T_C] * tu,
+        t_exit=o[:, T_EXIT] * tu,
+        bottom_exit=o[:, B_EXIT] * a,
+        t_decided=o[:, T_DEC] * tu,
+        n_flights=o[:, N_FL].astype(int),
+        margin=margin,
     )
 
 
-def sweep_convergence(*args, factor: float = 10.0, settings: SolverSettings = SolverSettings(), **kwargs) -> dict:
+def sweep_convergence(
+    *args, factor: float = 10.0, settings: SolverSettings = SolverSettings(), **kwargs
+) -> dict:
     """Outcomes of `sweep` with `settings` (stopping when decided) against a reference
     with `factor` times tighter tolerances run to the trajectories' ends.
 
@@ -178,8 +214,23 @@ def sweep_convergence(*args, factor: float = 10.0, settings: SolverSettings = So
     tight = dataclasses.replace(settings, rtol=settings.rtol / factor, atol=settings.atol / factor)
     ref = sweep(*args, settings=tight, **{**kwargs, "stop_when_decided": False})
     diff = np.nonzero(fast.outcome != ref.outcome)[0]
-    rows = [{"g": float(ref.g[i]), "froude": float(ref.froude[i]), "angle_deg": float(ref.angle_deg[i]),
-             "cohesion": float(ref.cohesion[i]), "outcome": str(fast.outcome[i]), "reference": str(ref.outcome[i]),
-             "margin": float(ref.margin[i]), "margin_default": float(fast.margin[i])} for i in diff]
-    return {"cases": len(ref.g), "agreement": 1.0 - len(diff) / len(ref.g), "differing": rows, "result": fast,
-            "reference": ref}
+    rows = [
+        {
+            "g": float(ref.g[i]),
+            "froude": float(ref.froude[i]),
+            "angle_deg": float(ref.angle_deg[i]),
+            "cohesion": float(ref.cohesion[i]),
+            "outcome": str(fast.outcome[i]),
+            "reference": str(ref.outcome[i]),
+            "margin": float(ref.margin[i]),
+            "margin_default": float(fast.margin[i]),
+        }
+        for i in diff
+    ]
+    return {
+        "cases": len(ref.g),
+        "agreement": 1.0 - len(diff) / len(ref.g),
+        "differing": rows,
+        "result": fast,
+        "reference": ref,
+    }

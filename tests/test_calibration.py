@@ -11,11 +11,17 @@ from analysis.calibration import TargetTrajectory, calibrate, residuals
 @pytest.fixture(scope="module")
 def target():
     imp, med = drft.Impactor(), drft.Medium(cohesion=20.0)
-    tr = drft.simulate(speed=3.0, angle_deg=35.0, medium=med, start="contact",
-                       settings=drft.SolverSettings(n_save=401, t_max=20))
+    tr = drft.simulate(
+        speed=3.0,
+        angle_deg=35.0,
+        medium=med,
+        start="contact",
+        settings=drft.SolverSettings(n_save=401, t_max=20),
+    )
     n = 40
-    tg = TargetTrajectory.from_table(tr.t[:n], tr.state[:n, 0], tr.state[:n, 1], tr.state[:n, 3], tr.state[:n, 4],
-                                     radius=tr.radius, g=tr.g)
+    tg = TargetTrajectory.from_table(
+        tr.t[:n], tr.state[:n, 0], tr.state[:n, 1], tr.state[:n, 3], tr.state[:n, 4], radius=tr.radius, g=tr.g
+    )
     return tg, drft.coefficients(imp, med, tr.g)
 
 
@@ -26,7 +32,9 @@ def test_gradient_matches_finite_differences(target):
     p = jnp.log(jnp.array([k.k_alpha, k.k_lam, k.k_coh])) + 0.1
 
     def loss(q):
-        return jnp.sum(residuals(q, [short], settings=drft.SolverSettings(rtol=1e-12, atol=1e-14, max_steps=20000)) ** 2)
+        return jnp.sum(
+            residuals(q, [short], settings=drft.SolverSettings(rtol=1e-12, atol=1e-14, max_steps=20000)) ** 2
+        )
 
     grad = jax.grad(loss)(p)
     eps = 1e-5
@@ -71,13 +79,21 @@ def test_calibrate_rejects_bad_fixed_and_zero_start(target):
 @pytest.mark.slow
 def test_fixed_zero_cohesion_recovers_a_cohesionless_trajectory():
     imp, med = drft.Impactor(), drft.Medium()
-    tr = drft.simulate(speed=3.0, angle_deg=35.0, medium=med, start="contact",
-                       settings=drft.SolverSettings(n_save=401, t_max=20))
+    tr = drft.simulate(
+        speed=3.0,
+        angle_deg=35.0,
+        medium=med,
+        start="contact",
+        settings=drft.SolverSettings(n_save=401, t_max=20),
+    )
     n = 40
-    tg = TargetTrajectory.from_table(tr.t[:n], tr.state[:n, 0], tr.state[:n, 1], tr.state[:n, 3], tr.state[:n, 4],
-                                     radius=tr.radius, g=tr.g)
+    tg = TargetTrajectory.from_table(
+        tr.t[:n], tr.state[:n, 0], tr.state[:n, 1], tr.state[:n, 3], tr.state[:n, 4], radius=tr.radius, g=tr.g
+    )
     k = drft.coefficients(imp, med, tr.g)
-    fit = calibrate([tg], drft.Coefficients(k.k_alpha * 1.4, k.k_lam * 0.7, 0.0), fixed=("k_coh",), max_iterations=40)
+    fit = calibrate(
+        [tg], drft.Coefficients(k.k_alpha * 1.4, k.k_lam * 0.7, 0.0), fixed=("k_coh",), max_iterations=40
+    )
     assert fit["converged"] and fit["k_coh"] == 0.0
     assert fit["k_alpha"] == pytest.approx(float(k.k_alpha), rel=1e-3)
     assert fit["k_lam"] == pytest.approx(float(k.k_lam), rel=1e-3)
@@ -96,8 +112,16 @@ def test_from_table_takes_pandas_columns_with_any_index():
     import numpy as np
     import pandas as pd
 
-    t = pd.DataFrame({"t": [1.0, 1.1, 1.2], "x": [0.5, 0.6, 0.7], "z": [0.01, 0.008, 0.007],
-                      "u": [1.0, 0.9, 0.8], "w": [-0.5, -0.4, -0.3]}, index=[40, 41, 42])
+    t = pd.DataFrame(
+        {
+            "t": [1.0, 1.1, 1.2],
+            "x": [0.5, 0.6, 0.7],
+            "z": [0.01, 0.008, 0.007],
+            "u": [1.0, 0.9, 0.8],
+            "w": [-0.5, -0.4, -0.3],
+        },
+        index=[40, 41, 42],
+    )
     tg = TargetTrajectory.from_table(t.t, t.x, t.z, t.u, t.w, radius=0.01, g=9.81)
     np.testing.assert_allclose(tg.t, (t.t.to_numpy() - 1.0) / np.sqrt(0.01 / 9.81))
     np.testing.assert_allclose(tg.xz[:, 0], (t.x.to_numpy() - 0.5) / 0.01)

@@ -18,7 +18,12 @@ def strict_json(text: str):
 
 def test_simulate_json_and_csv(tmp_path, capsys):
     out = tmp_path / "traj.csv"
-    assert main(["simulate", "--gravity", "moon", "--froude", "5.5", "--angle", "20", "--out", str(out), "--json"]) == 0
+    assert (
+        main(
+            ["simulate", "--gravity", "moon", "--froude", "5.5", "--angle", "20", "--out", str(out), "--json"]
+        )
+        == 0
+    )
     info = strict_json(capsys.readouterr().out)
     assert {"outcome", "t_end", "max_depth"} <= set(info)
     assert info["outcome"] in drft.OUTCOMES
@@ -36,13 +41,19 @@ def test_simulate_json_and_csv(tmp_path, capsys):
 
 
 def test_simulate_text_summary(capsys):
-    assert main(["simulate", "--speed", "2", "--angle", "45", "--cohesion", "10", "--alpha-model", "normal"]) == 0
+    assert (
+        main(["simulate", "--speed", "2", "--angle", "45", "--cohesion", "10", "--alpha-model", "normal"])
+        == 0
+    )
     text = capsys.readouterr().out
     assert "outcome" in text and "max depth" in text and "final" in text
 
 
 def test_bond_sets_cohesion(capsys):
-    assert main(["simulate", "--gravity", "bennu", "--froude", "5", "--angle", "30", "--bond", "2.0", "--json"]) == 0
+    assert (
+        main(["simulate", "--gravity", "bennu", "--froude", "5", "--angle", "30", "--bond", "2.0", "--json"])
+        == 0
+    )
     info = strict_json(capsys.readouterr().out)
     assert info["cohesion"] == pytest.approx(drft.traction_from_bond(2.0, drft.GRAVITY["bennu"]))
 
@@ -75,8 +86,17 @@ def test_bad_input_is_one_line_exit_2(argv, needle, capsys):
 
 
 def test_help_everywhere(capsys):
-    for argv in (["--help"], ["simulate", "--help"], ["sweep", "--help"], ["scaling", "--help"], ["map", "--help"],
-                 ["contours", "--help"], ["dem", "--help"], ["dem", "reference", "--help"], ["dem", "summary", "--help"]):
+    for argv in (
+        ["--help"],
+        ["simulate", "--help"],
+        ["sweep", "--help"],
+        ["scaling", "--help"],
+        ["map", "--help"],
+        ["contours", "--help"],
+        ["dem", "--help"],
+        ["dem", "reference", "--help"],
+        ["dem", "summary", "--help"],
+    ):
         assert main(argv) == 0
         assert "usage" in capsys.readouterr().out
 
@@ -114,7 +134,9 @@ def test_map_from_csv_and_contours(tmp_path, capsys):
 def test_dem_summary_json(capsys):
     assert main(["dem", "summary", "--json"]) == 0
     s = strict_json(capsys.readouterr().out)
-    assert s["impacts"] and {"g", "bond_dem", "gamma_s", "location", "outcome", "rows"} <= set(s["impacts"][0])
+    assert s["impacts"] and {"g", "bond_dem", "gamma_s", "location", "outcome", "rows"} <= set(
+        s["impacts"][0]
+    )
     # An infinite DEM Bond number (cohesionless bed) is null in strict JSON.
     assert all((i["bond_dem"] is None) == (i["gamma_s"] == 0) for i in s["impacts"])
     assert all("packing_fraction" in b for b in s["beds"])
@@ -158,8 +180,14 @@ def test_reproduce_quick_end_to_end(tmp_path, capsys):
     out = tmp_path / "report"
     assert main(["reproduce", "--quick", "--out", str(out)]) == 0
     report = (out / "report.md").read_text()
-    for heading in ("Froude and Bond scaling", "Behaviour maps", "DEM does not collapse", "plate drag",
-                    "tensile strength", "contradicts itself"):
+    for heading in (
+        "Froude and Bond scaling",
+        "Behaviour maps",
+        "DEM does not collapse",
+        "plate drag",
+        "tensile strength",
+        "contradicts itself",
+    ):
         assert heading in report
     assert "**0**" in report  # the symbolic residual
     for name in ("trajectory_contours", "behaviour_maps", "sigma_gamma", "plate_fits", "dem_vs_drft"):
@@ -182,13 +210,35 @@ def test_reproduce_quick_end_to_end(tmp_path, capsys):
 
 def test_fit_plate_cli(tmp_path, capsys):
     runs = pd.DataFrame({"run_id": ["a", "b"], "speed": [0.01, 1.0], "height": [0.025, 0.025]})
-    recs = pd.concat([pd.DataFrame({"run_id": rid, "depth_centroid": 0.0145,
-                                    "fx": -(2e5 * 0.0145 + 0.9 * 2000 * v**2) * 0.025 * np.ones(50),
-                                    "fz": 1e3 * np.ones(50)}) for rid, v in (("a", 0.01), ("b", 1.0))])
+    recs = pd.concat(
+        [
+            pd.DataFrame(
+                {
+                    "run_id": rid,
+                    "depth_centroid": 0.0145,
+                    "fx": -(2e5 * 0.0145 + 0.9 * 2000 * v**2) * 0.025 * np.ones(50),
+                    "fz": 1e3 * np.ones(50),
+                }
+            )
+            for rid, v in (("a", 0.01), ("b", 1.0))
+        ]
+    )
     runs.to_csv(tmp_path / "runs.csv", index=False)
     recs.to_csv(tmp_path / "recs.csv", index=False)
-    assert main(["fit", "plate", str(tmp_path / "runs.csv"), str(tmp_path / "recs.csv"), "--rho-c", "2000",
-                 "--json"]) == 0
+    assert (
+        main(
+            [
+                "fit",
+                "plate",
+                str(tmp_path / "runs.csv"),
+                str(tmp_path / "recs.csv"),
+                "--rho-c",
+                "2000",
+                "--json",
+            ]
+        )
+        == 0
+    )
     f = strict_json(capsys.readouterr().out)
     assert f["lambda"] == pytest.approx(0.9, rel=1e-3)
     assert main(["fit", "plate", str(tmp_path / "nope.csv"), str(tmp_path / "recs.csv")]) == 2
@@ -197,8 +247,31 @@ def test_fit_plate_cli(tmp_path, capsys):
 
 def test_simulate_dt_and_plot(tmp_path, capsys):
     out, fig = tmp_path / "t.csv", tmp_path / "t.svg"
-    assert main(["simulate", "--gravity", "moon", "--speed", "1.628", "--angle", "35", "--alpha-model", "normal",
-                 "--zeta", "3.36e6", "--dt", "0.002", "--out", str(out), "--plot", str(fig), "--json"]) == 0
+    assert (
+        main(
+            [
+                "simulate",
+                "--gravity",
+                "moon",
+                "--speed",
+                "1.628",
+                "--angle",
+                "35",
+                "--alpha-model",
+                "normal",
+                "--zeta",
+                "3.36e6",
+                "--dt",
+                "0.002",
+                "--out",
+                str(out),
+                "--plot",
+                str(fig),
+                "--json",
+            ]
+        )
+        == 0
+    )
     info = strict_json(capsys.readouterr().out)
     df = pd.read_csv(out)
     assert np.allclose(np.diff(df["t"])[:-1], 0.002) and df["t"].iloc[-1] == pytest.approx(info["t_end"])
@@ -209,14 +282,48 @@ def test_simulate_dt_and_plot(tmp_path, capsys):
 
 def test_sweep_any_grid(tmp_path, capsys):
     out = tmp_path / "g.csv"
-    assert main(["sweep", "--gravity", "earth", "bennu", "--froude", "5", "12", "--angles", "25", "60",
-                 "--out", str(out), "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "sweep",
+                "--gravity",
+                "earth",
+                "bennu",
+                "--froude",
+                "5",
+                "12",
+                "--angles",
+                "25",
+                "60",
+                "--out",
+                str(out),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     df = pd.read_csv(out)
     assert len(df) == 8 and np.allclose(sorted(df["froude"].unique()), [5.0, 12.0])
     assert set(df["angle_deg"]) == {25.0, 60.0}
     out2 = tmp_path / "s.csv"
-    assert main(["sweep", "--gravity", "moon", "--speeds", "2", "--angles", "40", "--out", str(out2),
-                 "--no-progress", "--full"]) == 0
+    assert (
+        main(
+            [
+                "sweep",
+                "--gravity",
+                "moon",
+                "--speeds",
+                "2",
+                "--angles",
+                "40",
+                "--out",
+                str(out2),
+                "--no-progress",
+                "--full",
+            ]
+        )
+        == 0
+    )
     df2 = pd.read_csv(out2)
     assert df2["speed"].iloc[0] == pytest.approx(drft.froude_scaled_speed(2.0, drft.GRAVITY["moon"]))
     assert df2["status"].iloc[0] != "decided"
@@ -228,8 +335,30 @@ def test_contours_of_own_cases_and_csv(tmp_path, capsys):
     csv = tmp_path / "a.csv"
     assert main(["simulate", "--froude", "8", "--angle", "30", "--out", str(csv)]) == 0
     capsys.readouterr()
-    assert main(["contours", "--out", str(tmp_path / "c"), "--format", "svg", "--gravity", "earth", "moon",
-                 "--froude", "6", "--angles", "30", "--bond", "inf", "--csv", str(csv), "--si"]) == 0
+    assert (
+        main(
+            [
+                "contours",
+                "--out",
+                str(tmp_path / "c"),
+                "--format",
+                "svg",
+                "--gravity",
+                "earth",
+                "moon",
+                "--froude",
+                "6",
+                "--angles",
+                "30",
+                "--bond",
+                "inf",
+                "--csv",
+                str(csv),
+                "--si",
+            ]
+        )
+        == 0
+    )
     assert (tmp_path / "c" / "trajectories.svg").exists()
     table = pd.read_csv(tmp_path / "c" / "trajectories.csv")
     assert table["label"].nunique() == 3 and "a.csv" in set(table["label"])

@@ -33,6 +33,7 @@ def refused(argv, capsys, *needles, code=2):
 @pytest.fixture
 def no_compute(monkeypatch):
     """Fail the test if anything is integrated or swept: inputs must be refused first."""
+
     def boom(*a, **k):
         raise AssertionError("computed before refusing the input")
 
@@ -42,9 +43,15 @@ def no_compute(monkeypatch):
 
 # ----------------------------------------------------------------------------- output paths
 
-@pytest.mark.parametrize("cmd", [["simulate", "--speed", "1", "--angle", "30", "--out"],
-                                 ["simulate", "--speed", "1", "--angle", "30", "--plot"],
-                                 ["sweep", "--froude", "5", "--angles", "30", "--out"]])
+
+@pytest.mark.parametrize(
+    "cmd",
+    [
+        ["simulate", "--speed", "1", "--angle", "30", "--out"],
+        ["simulate", "--speed", "1", "--angle", "30", "--plot"],
+        ["sweep", "--froude", "5", "--angles", "30", "--out"],
+    ],
+)
 def test_output_file_refused_before_computing(cmd, tmp_path, capsys, monkeypatch, no_compute):
     flag = cmd[-1]
     refused([*cmd, tmp_path], capsys, f"{flag} = '{tmp_path}'", "existing folder")
@@ -56,7 +63,9 @@ def test_output_file_refused_before_computing(cmd, tmp_path, capsys, monkeypatch
 
 
 def test_plot_format_refused(tmp_path, capsys, no_compute):
-    refused(["simulate", "--speed", "1", "--angle", "30", "--plot", tmp_path / "t.bmp"], capsys, "--plot", ".svg")
+    refused(
+        ["simulate", "--speed", "1", "--angle", "30", "--plot", tmp_path / "t.bmp"], capsys, "--plot", ".svg"
+    )
 
 
 @pytest.mark.parametrize("cmd", [["map", "--from-csv", "x.csv"], ["contours"], ["reproduce", "--quick"]])
@@ -85,25 +94,39 @@ def test_dem_paths_refused(sub, tmp_path, capsys, monkeypatch):
 
 # ----------------------------------------------------------------------------- input tables
 
+
 def _plate_tables(tmp_path):
     runs = pd.DataFrame({"run_id": ["a", "b"], "speed": [0.01, 1.0], "height": [0.025, 0.025]})
-    recs = pd.concat([pd.DataFrame({"run_id": rid, "depth_centroid": 0.0145,
-                                    "fx": -(2e5 * 0.0145 + 0.9 * 2000 * v**2) * 0.025 * np.ones(50),
-                                    "fz": 1e3 * np.ones(50)}) for rid, v in (("a", 0.01), ("b", 1.0))])
+    recs = pd.concat(
+        [
+            pd.DataFrame(
+                {
+                    "run_id": rid,
+                    "depth_centroid": 0.0145,
+                    "fx": -(2e5 * 0.0145 + 0.9 * 2000 * v**2) * 0.025 * np.ones(50),
+                    "fz": 1e3 * np.ones(50),
+                }
+            )
+            for rid, v in (("a", 0.01), ("b", 1.0))
+        ]
+    )
     runs.to_csv(tmp_path / "runs.csv", index=False)
     recs.to_csv(tmp_path / "recs.csv", index=False)
     return tmp_path / "runs.csv", tmp_path / "recs.csv"
 
 
-@pytest.mark.parametrize("content, needles", [
-    ("", ("RUNS", "empty file")),
-    ("run_id,velocity,height\na,0.1,0.02\n", ("RUNS", "missing column(s) speed")),
-    (b"\x00\x01binary", ("RUNS", "binary")),
-    ("run_id,speed,height\na,nan,0.02\n", ("RUNS", "row 1", "'speed'")),
-    ("run_id,speed,height\na,0.1,0\n", ("RUNS", "row 1", "'height'")),
-    ("run_id,speed,height\n,,\n", ("RUNS", "row 1")),
-    (None, ("RUNS", "folder")),
-])
+@pytest.mark.parametrize(
+    "content, needles",
+    [
+        ("", ("RUNS", "empty file")),
+        ("run_id,velocity,height\na,0.1,0.02\n", ("RUNS", "missing column(s) speed")),
+        (b"\x00\x01binary", ("RUNS", "binary")),
+        ("run_id,speed,height\na,nan,0.02\n", ("RUNS", "row 1", "'speed'")),
+        ("run_id,speed,height\na,0.1,0\n", ("RUNS", "row 1", "'height'")),
+        ("run_id,speed,height\n,,\n", ("RUNS", "row 1")),
+        (None, ("RUNS", "folder")),
+    ],
+)
 def test_fit_plate_refuses_bad_runs(content, needles, tmp_path, capsys):
     runs, recs = _plate_tables(tmp_path)
     if content is None:
@@ -137,17 +160,26 @@ _MAP_HEADER = "g,gravity,speed,froude,angle_deg,gamma_s,outcome"
 _MAP_ROW = "9.81,earth,1.0,3.667,30,0,full-stop"
 
 
-@pytest.mark.parametrize("content, needles", [
-    (None, ("--from-csv", "an existing CSV file")),
-    ("", ("--from-csv", "empty file")),
-    (_MAP_HEADER + "\n", ("--from-csv", "a header and no rows")),
-    ("g,gravity,speed\n9.81,earth,1\n", ("--from-csv", "missing column(s)", "froude")),
-    (b"\x89PNG\x00\x00", ("--from-csv", "binary")),
-    (_MAP_HEADER + "\n" + _MAP_ROW + "\n9.81,earth,1.0\n", ("--from-csv", "line 3", "3 fields")),
-    (_MAP_HEADER + "\n" + _MAP_ROW.replace("earth", "") + "\n", ("--from-csv", "row 1", "'gravity'")),
-    (_MAP_HEADER + "\n" + _MAP_ROW.replace("full-stop", "banana") + "\n", ("--from-csv", "'banana'", "one of")),
-    (_MAP_HEADER + "\n" + _MAP_ROW + "\n" + _MAP_ROW[:14] + "\n", ("--from-csv", "line 3")),  # cut in half
-])
+@pytest.mark.parametrize(
+    "content, needles",
+    [
+        (None, ("--from-csv", "an existing CSV file")),
+        ("", ("--from-csv", "empty file")),
+        (_MAP_HEADER + "\n", ("--from-csv", "a header and no rows")),
+        ("g,gravity,speed\n9.81,earth,1\n", ("--from-csv", "missing column(s)", "froude")),
+        (b"\x89PNG\x00\x00", ("--from-csv", "binary")),
+        (_MAP_HEADER + "\n" + _MAP_ROW + "\n9.81,earth,1.0\n", ("--from-csv", "line 3", "3 fields")),
+        (_MAP_HEADER + "\n" + _MAP_ROW.replace("earth", "") + "\n", ("--from-csv", "row 1", "'gravity'")),
+        (
+            _MAP_HEADER + "\n" + _MAP_ROW.replace("full-stop", "banana") + "\n",
+            ("--from-csv", "'banana'", "one of"),
+        ),
+        (
+            _MAP_HEADER + "\n" + _MAP_ROW + "\n" + _MAP_ROW[:14] + "\n",
+            ("--from-csv", "line 3"),
+        ),  # cut in half
+    ],
+)
 def test_map_from_csv_refused(content, needles, tmp_path, capsys, no_compute):
     path = tmp_path / "map.csv"
     if isinstance(content, bytes):
@@ -160,40 +192,59 @@ def test_map_from_csv_refused(content, needles, tmp_path, capsys, no_compute):
 
 # ----------------------------------------------------------------------------- values and flags
 
-@pytest.mark.parametrize("argv, needle", [
-    (["simulate", "--speed", "1", "--angle", "30", "--radius", "1e308"], "--radius = 1e+308"),
-    (["simulate", "--speed", "1", "--angle", "30", "--density", "1e308", "--radius", "1"], "--density = 1e+308"),
-    (["simulate", "--froude", "-1", "--angle", "30"], "--froude = -1.0"),
-    (["simulate", "--froude", "nan", "--angle", "30"], "--froude = nan"),
-    (["simulate", "--speed", "1", "--angle", "30", "--bond", "-1"], "--bond = -1.0"),
-    (["simulate", "--speed", "1", "--angle", "30", "--bond", "0"], "--bond = 0.0"),
-    (["simulate", "--speed", "1", "--angle", "30", "--lam", "nan"], "--lam = nan"),
-    (["simulate", "--speed", "1", "--angle", "30", "--zeta", "-1"], "--zeta = -1.0"),
-    (["contours", "--out", "OUT", "--froude", "-1"], "--froude = -1.0"),
-    (["contours", "--out", "OUT", "--speeds", "1", "--angles", "100"], "--angles = 100.0"),
-    (["contours", "--out", "OUT", "--froude", "5", "--angles", "30", "--bond", "-2"], "--bond = -2.0"),
-    (["contours", "--out", "OUT", "--outline-every", "nan"], "--outline-every = nan"),
-    (["scaling", "--froude", "nan"], "--froude = nan"),
-    (["scaling", "--angle", "0"], "--angle = 0.0"),
-    (["scaling", "--cohesion", "-1"], "--cohesion = -1.0"),
-    (['map', '--gamma-s', '-1', '--out', 'OUT'], '--gamma-s = -1.0 is invalid; accepted: [0, inf) J/m^2'),
-    (["dem", "reference", "--scheduler", "mpi"], "--scheduler = 'mpi'"),
-    (["dem", "map", "--scheduler", "tcp://nohostport"], "--scheduler = 'tcp://nohostport'"),
-    (["dem", "reference", "--scheduler", "slurm", "--cores", "4", "--memory", "8GB"], "--walltime = None"),
-    (["dem", "reference", "--workers", "2"], "--workers = 2 is invalid; accepted: only with --scheduler local"),
-    (["dem", "control", "--scheduler", "local", "--workers", "0"], "--workers = 0"),
-    (["dem", "map", "--scheduler", "local", "--queue", "q"], "--queue = 'q'"),
-])
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["simulate", "--speed", "1", "--angle", "30", "--radius", "1e308"], "--radius = 1e+308"),
+        (
+            ["simulate", "--speed", "1", "--angle", "30", "--density", "1e308", "--radius", "1"],
+            "--density = 1e+308",
+        ),
+        (["simulate", "--froude", "-1", "--angle", "30"], "--froude = -1.0"),
+        (["simulate", "--froude", "nan", "--angle", "30"], "--froude = nan"),
+        (["simulate", "--speed", "1", "--angle", "30", "--bond", "-1"], "--bond = -1.0"),
+        (["simulate", "--speed", "1", "--angle", "30", "--bond", "0"], "--bond = 0.0"),
+        (["simulate", "--speed", "1", "--angle", "30", "--lam", "nan"], "--lam = nan"),
+        (["simulate", "--speed", "1", "--angle", "30", "--zeta", "-1"], "--zeta = -1.0"),
+        (["contours", "--out", "OUT", "--froude", "-1"], "--froude = -1.0"),
+        (["contours", "--out", "OUT", "--speeds", "1", "--angles", "100"], "--angles = 100.0"),
+        (["contours", "--out", "OUT", "--froude", "5", "--angles", "30", "--bond", "-2"], "--bond = -2.0"),
+        (["contours", "--out", "OUT", "--outline-every", "nan"], "--outline-every = nan"),
+        (["scaling", "--froude", "nan"], "--froude = nan"),
+        (["scaling", "--angle", "0"], "--angle = 0.0"),
+        (["scaling", "--cohesion", "-1"], "--cohesion = -1.0"),
+        (["map", "--gamma-s", "-1", "--out", "OUT"], "--gamma-s = -1.0 is invalid; accepted: [0, inf) J/m^2"),
+        (["dem", "reference", "--scheduler", "mpi"], "--scheduler = 'mpi'"),
+        (["dem", "map", "--scheduler", "tcp://nohostport"], "--scheduler = 'tcp://nohostport'"),
+        (
+            ["dem", "reference", "--scheduler", "slurm", "--cores", "4", "--memory", "8GB"],
+            "--walltime = None",
+        ),
+        (
+            ["dem", "reference", "--workers", "2"],
+            "--workers = 2 is invalid; accepted: only with --scheduler local",
+        ),
+        (["dem", "control", "--scheduler", "local", "--workers", "0"], "--workers = 0"),
+        (["dem", "map", "--scheduler", "local", "--queue", "q"], "--queue = 'q'"),
+    ],
+)
 def test_values_name_the_flag(argv, needle, tmp_path, capsys, no_compute):
     refused([str(a).replace("OUT", str(tmp_path)) for a in argv], capsys, needle)
 
 
-@pytest.mark.parametrize("argv, needle", [
-    (["map", "--gravity", "mars", "--out", "OUT"], "--gravity = 'mars'"),
-    (["sweep", "--froude", "0", "--angles", "30", "--out", "OUT/s.csv"], "--froude = 0.0"),
-    (["sweep", "--speeds", "-2", "--angles", "30", "--out", "OUT/s.csv"], "--speeds = -2.0"),
-    (["sweep", "--froude", "5", "--angles", "30", "--cohesion", "-1", "--out", "OUT/s.csv"], "--cohesion = -1.0"),
-])
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["map", "--gravity", "mars", "--out", "OUT"], "--gravity = 'mars'"),
+        (["sweep", "--froude", "0", "--angles", "30", "--out", "OUT/s.csv"], "--froude = 0.0"),
+        (["sweep", "--speeds", "-2", "--angles", "30", "--out", "OUT/s.csv"], "--speeds = -2.0"),
+        (
+            ["sweep", "--froude", "5", "--angles", "30", "--cohesion", "-1", "--out", "OUT/s.csv"],
+            "--cohesion = -1.0",
+        ),
+    ],
+)
 def test_sweep_values_name_the_flag(argv, needle, tmp_path, capsys):
     # drft.sweep checks every case before the first integration (its own contract).
     refused([str(a).replace("OUT", str(tmp_path)) for a in argv], capsys, needle)
@@ -204,7 +255,9 @@ def test_dem_summary_refuses_missing_and_corrupt_data(tmp_path, capsys):
 
     refused(["dem", "summary", "--data", tmp_path / "nope"], capsys, f"--data = '{tmp_path / 'nope'}'")
     data = tmp_path / "data"
-    shutil.copytree(dem.DATA_DIR, data, ignore=shutil.ignore_patterns("*trajectories.csv", "*records.csv", "decks"))
+    shutil.copytree(
+        dem.DATA_DIR, data, ignore=shutil.ignore_patterns("*trajectories.csv", "*records.csv", "decks")
+    )
     (data / "provenance.json").write_text('{"missing": [1, 2')
     refused(["dem", "summary", "--data", data, "--json"], capsys, "--data", "provenance.json", "invalid JSON")
     (data / "provenance.json").write_text("{}")
@@ -226,13 +279,17 @@ def test_sweep_interrupt_says_nothing_was_written(tmp_path, capsys, monkeypatch)
         raise KeyboardInterrupt
 
     monkeypatch.setattr(drft, "sweep", interrupted)
-    assert main(["sweep", "--froude", "5", "--angles", "30", "--out", str(tmp_path / "s.csv"), "--no-progress"]) == 130
+    assert (
+        main(["sweep", "--froude", "5", "--angles", "30", "--out", str(tmp_path / "s.csv"), "--no-progress"])
+        == 130
+    )
     err = capsys.readouterr().err
     assert "nothing was written" in err and "kept" not in err
     assert not (tmp_path / "s.csv").exists()
 
 
 # ----------------------------------------------------------------------------- DEM scheduler wiring
+
 
 class _FakeClient:
     def __init__(self):
@@ -266,10 +323,41 @@ def test_dem_scheduler_builds_passes_and_closes_a_client(sub, tmp_path, capsys, 
     monkeypatch.setattr(dem, "export_reference", lambda *a, **k: {"missing": [], **k})
     monkeypatch.setattr(dem, "export_map", lambda *a, **k: seen.update(export=k) or {"missing": []})
     extra = ["--replace"] if sub == "map" else []
-    assert main(["dem", sub, "--scheduler", "local", "--workers", "3", "--ranks", "1", "--cache", str(tmp_path / "c"),
-                 "--out", str(tmp_path / "o"), *extra]) == 0
-    assert made == [("local", {"ranks": 1, "workers": 3, "queue": None, "cores": None, "memory": None,
-                               "walltime": None, "jobs": 1, "log": made[0][1]["log"]})]
+    assert (
+        main(
+            [
+                "dem",
+                sub,
+                "--scheduler",
+                "local",
+                "--workers",
+                "3",
+                "--ranks",
+                "1",
+                "--cache",
+                str(tmp_path / "c"),
+                "--out",
+                str(tmp_path / "o"),
+                *extra,
+            ]
+        )
+        == 0
+    )
+    assert made == [
+        (
+            "local",
+            {
+                "ranks": 1,
+                "workers": 3,
+                "queue": None,
+                "cores": None,
+                "memory": None,
+                "walltime": None,
+                "jobs": 1,
+                "log": made[0][1]["log"],
+            },
+        )
+    ]
     assert seen["client"] is seen["client"] and seen["client"].closed
     if sub == "control":
         assert seen["only"] == ("control",)
@@ -300,25 +388,29 @@ def test_dem_map_export_refusal_is_one_line(tmp_path, monkeypatch, capsys):
 
 # ----------------------------------------------------------------------------- the API checks
 
-@pytest.mark.parametrize("call, name", [
-    (lambda: drft.froude(1, -9.81), "gravity"),
-    (lambda: drft.froude(-1, 9.81), "speed"),
-    (lambda: drft.speed_from_froude(math.nan, 9.81), "froude"),
-    (lambda: drft.speed_from_froude(1e308, 1e300), "froude"),
-    (lambda: drft.bond(-1, 9.81), "gamma_s"),
-    (lambda: drft.bond(0.1, 0.0), "gravity"),
-    (lambda: drft.gamma_s_from_bond(-math.inf, 9.81), "bond"),
-    (lambda: drft.traction_from_bond(math.nan, 9.81), "bond"),
-    (lambda: drft.traction_bond(-1.0, 9.81), "cohesion"),
-    (lambda: drft.tensile_strength_fit(-1), "gamma_s"),
-    (lambda: drft.froude_scaled_speed(True, 9.81), "speed_earth"),
-    (lambda: drft.Impactor(radius=1e308), "radius"),
-    (lambda: drft.Medium(packing=True), "packing"),
-    (lambda: drft.SolverSettings(n_save=True), "n_save"),
-    (lambda: drft.simulate(speed="2", angle_deg=30.0), "speed"),
-    (lambda: drft.simulate(speed=True, angle_deg=30.0), "speed"),
-    (lambda: drft.simulate(speed=1.0, angle_deg=np.array([30.0, 40.0])), "angle_deg"),
-])
+
+@pytest.mark.parametrize(
+    "call, name",
+    [
+        (lambda: drft.froude(1, -9.81), "gravity"),
+        (lambda: drft.froude(-1, 9.81), "speed"),
+        (lambda: drft.speed_from_froude(math.nan, 9.81), "froude"),
+        (lambda: drft.speed_from_froude(1e308, 1e300), "froude"),
+        (lambda: drft.bond(-1, 9.81), "gamma_s"),
+        (lambda: drft.bond(0.1, 0.0), "gravity"),
+        (lambda: drft.gamma_s_from_bond(-math.inf, 9.81), "bond"),
+        (lambda: drft.traction_from_bond(math.nan, 9.81), "bond"),
+        (lambda: drft.traction_bond(-1.0, 9.81), "cohesion"),
+        (lambda: drft.tensile_strength_fit(-1), "gamma_s"),
+        (lambda: drft.froude_scaled_speed(True, 9.81), "speed_earth"),
+        (lambda: drft.Impactor(radius=1e308), "radius"),
+        (lambda: drft.Medium(packing=True), "packing"),
+        (lambda: drft.SolverSettings(n_save=True), "n_save"),
+        (lambda: drft.simulate(speed="2", angle_deg=30.0), "speed"),
+        (lambda: drft.simulate(speed=True, angle_deg=30.0), "speed"),
+        (lambda: drft.simulate(speed=1.0, angle_deg=np.array([30.0, 40.0])), "angle_deg"),
+    ],
+)
 def test_api_refuses_with_parameter_error(call, name):
     with pytest.raises(drft.ParameterError) as info:
         call()
@@ -346,7 +438,10 @@ def test_empty_frames_are_refused():
     from analysis.figures import behaviour_maps, separation_fits
 
     empty = pd.DataFrame(columns=["g", "gravity", "speed", "froude", "angle_deg", "gamma_s", "outcome"])
-    for call in (lambda: behaviour_maps(empty), lambda: separation_fits(empty),
-                 lambda: map_agreement(empty, empty)):
+    for call in (
+        lambda: behaviour_maps(empty),
+        lambda: separation_fits(empty),
+        lambda: map_agreement(empty, empty),
+    ):
         with pytest.raises(drft.ParameterError, match="no rows|empty table"):
             call()

@@ -15,16 +15,21 @@ import drft
 from analysis.cli import main
 
 _LONG = os.environ.get("HYPOTHESIS_PROFILE") == "long"
-_SETTINGS = settings(max_examples=10_000 if _LONG else 60, deadline=None, database=None,
-                     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+_SETTINGS = settings(
+    max_examples=10_000 if _LONG else 60,
+    deadline=None,
+    database=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
+)
 
 _nonfinite = st.sampled_from([math.nan, math.inf, -math.inf])
 
 
 def _below(x: float, inclusive: bool = True):
     """Finite floats below x (x itself when `inclusive`), or non-finite ones."""
-    return st.one_of(_nonfinite, st.floats(max_value=x, exclude_max=not inclusive, allow_nan=False,
-                                           allow_infinity=False))
+    return st.one_of(
+        _nonfinite, st.floats(max_value=x, exclude_max=not inclusive, allow_nan=False, allow_infinity=False)
+    )
 
 
 _positive_only = _below(0.0)  # <= 0 or non-finite: refused where > 0 is required
@@ -44,8 +49,13 @@ INVALID = {
     "--lam": (_nonnegative_only, "--lam = "),
     "--zeta": (_nonnegative_only, "--zeta = "),
     "--cohesion": (_nonnegative_only, "--cohesion = "),
-    "--bond": (st.one_of(st.sampled_from([math.nan, -math.inf]), st.floats(max_value=0.0, allow_nan=False,
-                                                                           allow_infinity=False)), "--bond = "),
+    "--bond": (
+        st.one_of(
+            st.sampled_from([math.nan, -math.inf]),
+            st.floats(max_value=0.0, allow_nan=False, allow_infinity=False),
+        ),
+        "--bond = ",
+    ),
     "--dt": (_positive_only, "--dt = "),
     "--gravity": (_positive_only, "--gravity = "),
 }
@@ -70,7 +80,11 @@ def _argv(option: str, value: float, speed_option: str) -> list[str]:
 
 
 @_SETTINGS
-@given(data=st.data(), option=st.sampled_from(sorted(INVALID)), speed_option=st.sampled_from(["--speed", "--froude"]))
+@given(
+    data=st.data(),
+    option=st.sampled_from(sorted(INVALID)),
+    speed_option=st.sampled_from(["--speed", "--froude"]),
+)
 def test_invalid_value_is_one_line_naming_the_option(data, option, speed_option, capsys, no_integration):
     strategy, needle = INVALID[option]
     value = data.draw(strategy, label=option)
@@ -81,8 +95,10 @@ def test_invalid_value_is_one_line_naming_the_option(data, option, speed_option,
 
 
 @_SETTINGS
-@given(option=st.sampled_from(sorted(INVALID)),
-       text=st.text(alphabet=st.characters(codec="ascii", exclude_categories=["Cc"]), min_size=1, max_size=12))
+@given(
+    option=st.sampled_from(sorted(INVALID)),
+    text=st.text(alphabet=st.characters(codec="ascii", exclude_categories=["Cc"]), min_size=1, max_size=12),
+)
 def test_text_that_is_no_number_is_refused_by_the_parser(option, text, capsys, no_integration):
     try:
         float(text)
@@ -92,8 +108,12 @@ def test_text_that_is_no_number_is_refused_by_the_parser(option, text, capsys, n
         return  # a number: the other test's business
     if option == "--gravity" and text.strip().lower() in drft.GRAVITY:
         return
-    argv = ["simulate", "--angle", "30", "--speed", "1"] if option not in ("--angle", "--speed") else ["simulate"]
-    argv += (["--speed", "1"] if option == "--angle" else ["--angle", "30"] if option == "--speed" else [])
+    argv = (
+        ["simulate", "--angle", "30", "--speed", "1"]
+        if option not in ("--angle", "--speed")
+        else ["simulate"]
+    )
+    argv += ["--speed", "1"] if option == "--angle" else ["--angle", "30"] if option == "--speed" else []
     assert main([*argv, f"{option}={text}"]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "Traceback" not in err

@@ -6,8 +6,20 @@ from analysis.compare import map_agreement, map_comparison_figure
 
 
 def _frame(gravity, g, outcomes):
-    rows = [{"gravity": gravity, "g": g, "froude": fr, "angle_deg": ang, "speed": fr * 0.1, "gamma_s": 0.0,
-             "cohesion": 0.0, "bond_c": float("inf"), "outcome": o} for (fr, ang), o in outcomes.items()]
+    rows = [
+        {
+            "gravity": gravity,
+            "g": g,
+            "froude": fr,
+            "angle_deg": ang,
+            "speed": fr * 0.1,
+            "gamma_s": 0.0,
+            "cohesion": 0.0,
+            "bond_c": float("inf"),
+            "outcome": o,
+        }
+        for (fr, ang), o in outcomes.items()
+    ]
     return pd.DataFrame(rows)
 
 
@@ -19,10 +31,18 @@ def _on_grid(outcomes):
 
 
 def test_agreement_and_collapse_fractions_are_exact():
-    dem = pd.concat([_frame("earth", 9.81, _on_grid(["roll-out", "full-stop", "ricochet", "full-stop"])),
-                     _frame("moon", 1.62, _on_grid(["roll-out", "roll-out", "ricochet", "full-stop"]))])
-    model = pd.concat([_frame(g, gv, _on_grid(["roll-out", "full-stop", "roll-out", "full-stop"]))
-                       for g, gv in (("earth", 9.81), ("moon", 1.62))])
+    dem = pd.concat(
+        [
+            _frame("earth", 9.81, _on_grid(["roll-out", "full-stop", "ricochet", "full-stop"])),
+            _frame("moon", 1.62, _on_grid(["roll-out", "roll-out", "ricochet", "full-stop"])),
+        ]
+    )
+    model = pd.concat(
+        [
+            _frame(g, gv, _on_grid(["roll-out", "full-stop", "roll-out", "full-stop"]))
+            for g, gv in (("earth", 9.81), ("moon", 1.62))
+        ]
+    )
     a = map_agreement(dem, model).set_index(["comparison", "gravity"])["agreement"]
     assert a["DEM vs DRFT", "earth"] == 0.75
     assert a["DEM vs DRFT", "moon"] == 0.5
@@ -70,5 +90,7 @@ def test_dem_map_frame_names_both_bond_numbers():
     m = dem_map_frame(ref)
     assert "bond" not in m.columns and {"bond_c", "bond_dem"} <= set(m.columns)
     cohesionless = m["gamma_s"] == 0
-    assert (m.loc[cohesionless, "bond_dem"] == float("inf")).all() and (m.loc[cohesionless, "bond_c"] == float("inf")).all()
+    assert (m.loc[cohesionless, "bond_dem"] == float("inf")).all() and (
+        m.loc[cohesionless, "bond_c"] == float("inf")
+    ).all()
     assert "bond_dem" in ref["impact_runs"].columns and "bond" not in ref["impact_runs"].columns

@@ -18,7 +18,9 @@ NUM = dem.Numerics(ranks=1)
 
 @pytest.fixture(scope="module")
 def client():
-    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
+    cluster = distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    )
     c = distributed.Client(cluster)
     yield c
     c.close()
@@ -27,8 +29,14 @@ def client():
 
 def _plan():
     ref = dem.ReferencePlan(bed=BED, numerics=NUM)
-    return dem.MapPlan(reference=ref, gravities=("earth",), speeds_earth=(1.5,), angles_deg=(30.0, 60.0), t_max=0.4,
-                       keep_every=1)
+    return dem.MapPlan(
+        reference=ref,
+        gravities=("earth",),
+        speeds_earth=(1.5,),
+        angles_deg=(30.0, 60.0),
+        t_max=0.4,
+        keep_every=1,
+    )
 
 
 def test_map_through_dask_equals_serial(client, tmp_path):
@@ -42,8 +50,9 @@ def test_map_through_dask_equals_serial(client, tmp_path):
     assert failures == [] and set(stages) == set(serial)
     for label, st in stages.items():
         assert st.key == serial[label].key  # content-addressed: same inputs, same stage
-        pd.testing.assert_frame_equal(pd.read_csv(st.path / "trajectory.csv"),
-                                      pd.read_csv(serial[label].path / "trajectory.csv"))
+        pd.testing.assert_frame_equal(
+            pd.read_csv(st.path / "trajectory.csv"), pd.read_csv(serial[label].path / "trajectory.csv")
+        )
     # The shared bed ran once: one settle stage, no temporary folders left.
     assert len(list(dask_root.glob("settle-*"))) == 1
     assert not [p for p in dask_root.iterdir() if p.name.startswith(".")]
@@ -77,7 +86,9 @@ def test_two_requests_for_one_stage_leave_one_complete_stage(client, tmp_path):
 
 def test_jobqueue_clusters_write_the_batch_options():
     pytest.importorskip("dask_jobqueue")
-    cluster = jobqueue_cluster("slurm", queue="compute", cores=16, memory="32GB", walltime="02:00:00", ranks=2)
+    cluster = jobqueue_cluster(
+        "slurm", queue="compute", cores=16, memory="32GB", walltime="02:00:00", ranks=2
+    )
     try:
         script = cluster.job_script()
     finally:

@@ -73,8 +73,9 @@ def test_gravity_cohesion_impact_plate_tensile(tiny):
     assert traj["w"].iloc[0] == pytest.approx(w_expected, rel=1e-9)
     assert traj["z"].iloc[0] >= spec.radius + spec.release_gap - 1e-12
     assert traj["contacts"].max() > 0
-    plate = dem.run_plate(earth, bed, num, dem.PlateSpec(speed=0.2, height=0.01, distance=0.002, samples=20),
-                          root=root)
+    plate = dem.run_plate(
+        earth, bed, num, dem.PlateSpec(speed=0.2, height=0.01, distance=0.002, samples=20), root=root
+    )
     p = pd.read_csv(plate.path / "plate.csv")
     assert (p["fx"].mean()) < 0  # the bed resists the plate's +x motion
     ten = dem.run_tensile(coh, bed, num, dem.TensileSpec(speed=0.01, distance=5e-6), root=root)
@@ -98,7 +99,9 @@ def test_lammps_error_becomes_dem_error_and_no_stage_looks_complete(tiny, tmp_pa
 def test_busy_bed_refuses_impact_naming_both_numbers(tiny):
     root, bed, num, earth = tiny
     busy = dem.Stage(earth.kind, earth.key, earth.path, {**earth.info, "rest_rms_max": 0.0123})
-    with pytest.raises(dem.DemError, match=r"not at rest: rms grain speed 0.0123 sqrt\(g r_mean\).*limit 0.0025"):
+    with pytest.raises(
+        dem.DemError, match=r"not at rest: rms grain speed 0.0123 sqrt\(g r_mean\).*limit 0.0025"
+    ):
         dem.run_impact(busy, bed, num, dem.ImpactSpec(speed=1.0, angle_deg=30.0), root=root)
 
 
@@ -117,11 +120,23 @@ def test_kinetic_energy_counts_disc_rotation():
 
     lmp = load_lammps()(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
     try:
-        for cmd in ["units si", "dimension 2", "atom_style sphere", "boundary p p p",
-                    "region box block -1 1 -1 1 -1e-3 1e-3", "create_box 1 box", "create_atoms 1 single 0 0 0",
-                    "set atom 1 diameter 0.002", "set type 1 density/disc 2600.0", "velocity all set 0.3 -0.4 0",
-                    "set atom 1 omega 0 0 50.0", "fix nve all nve/sphere disc", "fix twod all enforce2d",
-                    D.kinetic_energy_vars("all"), "run 0 post no"]:
+        for cmd in [
+            "units si",
+            "dimension 2",
+            "atom_style sphere",
+            "boundary p p p",
+            "region box block -1 1 -1 1 -1e-3 1e-3",
+            "create_box 1 box",
+            "create_atoms 1 single 0 0 0",
+            "set atom 1 diameter 0.002",
+            "set type 1 density/disc 2600.0",
+            "velocity all set 0.3 -0.4 0",
+            "set atom 1 omega 0 0 50.0",
+            "fix nve all nve/sphere disc",
+            "fix twod all enforce2d",
+            D.kinetic_energy_vars("all"),
+            "run 0 post no",
+        ]:
             lmp.commands_string(cmd)
         m = 2600.0 * math.pi * 1e-6
         ke = 0.5 * m * 0.25 + 0.5 * (0.5 * m * 1e-6) * 50.0**2  # I = m r^2 / 2 for a disc
@@ -159,11 +174,18 @@ def _control_member(tiny, g):
     from dem_reference._pipeline import similar_bed, similar_material
 
     root, bed, num, earth = tiny
-    spec = dem.BedSpec(n_grains=120, width=0.04, fixed_layer=2.5e-3,
-                       material=similar_material(bed.material, 9.81, g))
+    spec = dem.BedSpec(
+        n_grains=120, width=0.04, fixed_layer=2.5e-3, material=similar_material(bed.material, 9.81, g)
+    )
     mapped = similar_bed(earth, spec, num, g=g, root=root)
-    imp = dem.run_impact(mapped, spec, num, dem.ImpactSpec(speed=drft.speed_from_froude(5.5, g), angle_deg=20.0,
-                                                            t_max=0.3), keep_history=False, root=root)
+    imp = dem.run_impact(
+        mapped,
+        spec,
+        num,
+        dem.ImpactSpec(speed=drft.speed_from_froude(5.5, g), angle_deg=20.0, t_max=0.3),
+        keep_history=False,
+        root=root,
+    )
     t = pd.read_csv(imp.path / "trajectory.csv")
     a = imp.info["impact"]["radius"]
     return np.column_stack([t["t"] / math.sqrt(a / g), t["x"] / a, t["z"] / a, t["u"] / math.sqrt(g * a)])
@@ -207,14 +229,35 @@ def test_restart_handover_keeps_contact_history(tiny, tmp_path):
 
     straight = run("straight", "\n".join([*lines[:main_run], f"run {2 * n}", probe]))
     (tmp_path / "mid").mkdir()
-    run("first", "\n".join([*lines[:main_run], f"run {n}", f"write_restart {tmp_path / 'mid' / 'bed.restart'}",
-                           f"write_data {tmp_path / 'mid' / 'bed.data'} nocoeff"]))
+    run(
+        "first",
+        "\n".join(
+            [
+                *lines[:main_run],
+                f"run {n}",
+                f"write_restart {tmp_path / 'mid' / 'bed.restart'}",
+                f"write_data {tmp_path / 'mid' / 'bed.data'} nocoeff",
+            ]
+        ),
+    )
     mid = dem.Stage("impact", "mid", tmp_path / "mid", {})
     setup = [ln for ln in lines[:main_run] if ln.startswith(("fix grav", "fix nve", "fix twod", "timestep"))]
-    cont = run("second", "\n".join([_from_restart(mid, bed, num, 0.0, multi=True), *setup, f"run {n}", probe]))
+    cont = run(
+        "second", "\n".join([_from_restart(mid, bed, num, 0.0, multi=True), *setup, f"run {n}", probe])
+    )
     groups = ["group disc type 2", "group moving union mobile disc"]  # a data file holds no groups
-    lost = run("data", "\n".join([_from_restart(mid, bed, num, 0.0, multi=True, keep_history=False), *groups, *setup,
-                                   f"run {n}", probe]))
+    lost = run(
+        "data",
+        "\n".join(
+            [
+                _from_restart(mid, bed, num, 0.0, multi=True, keep_history=False),
+                *groups,
+                *setup,
+                f"run {n}",
+                probe,
+            ]
+        ),
+    )
     a, v = dem.ImpactSpec(1, 30).radius, math.sqrt(9.81 * dem.ImpactSpec(1, 30).radius)
     err = np.abs(cont - straight) / [a, a, v, v]
     err_lost = np.abs(lost - straight) / [a, a, v, v]
@@ -250,8 +293,15 @@ def test_lookup_only_finds_cached_stages_and_never_computes(tiny):
 
 def _tiny_map_plan(bed, num, **kw):
     ref = dem.ReferencePlan(bed=bed, numerics=num)
-    return dem.MapPlan(reference=ref, gravities=("earth",), speeds_earth=(1.5,), angles_deg=(30.0, 60.0),
-                       t_max=0.6, keep_every=1, **kw)
+    return dem.MapPlan(
+        reference=ref,
+        gravities=("earth",),
+        speeds_earth=(1.5,),
+        angles_deg=(30.0, 60.0),
+        t_max=0.6,
+        keep_every=1,
+        **kw,
+    )
 
 
 def test_map_runs_resumes_and_exports_in_the_sweep_schema(tiny, tmp_path):
@@ -339,8 +389,14 @@ def test_paper_map_protocol_and_plan(tiny):
     # Measured: the cost model rests on the cache's impacts, each recording its steps.
     cost, fraction, n = dem.measured_cost(root)
     assert n >= 2 and 0 < fraction <= 1 and 1e-9 < cost < 1e-4
-    more = dem.MapPlan(reference=plan.reference, gravities=("earth",), speeds_earth=(1.5,), angles_deg=(30.0,),
-                       locations=(0.3, 0.7), t_max=0.6)
+    more = dem.MapPlan(
+        reference=plan.reference,
+        gravities=("earth",),
+        speeds_earth=(1.5,),
+        angles_deg=(30.0,),
+        locations=(0.3, 0.7),
+        t_max=0.6,
+    )
     row = dem.plan_map([more], root=root).iloc[0]
     assert (row["impacts"], row["cached"]) == (2, 1) and row["core_hours"] > 0
     with pytest.raises(drft.ParameterError, match="locations"):
@@ -350,10 +406,16 @@ def test_paper_map_protocol_and_plan(tiny):
 def test_export_records_groups_rest_arms_and_control_divergence(tiny, tmp_path):
     root, bed, num, earth = tiny
     plan = dem.ReferencePlan(bed=bed, numerics=num, t_max=0.3, tensile=(), plates=(), lengths=())
-    only = ("control earth bennu-gamma 0.0", "control bennu bennu-gamma 0.0", "impact earth bennu-gamma 0.0 loc 0.3")
+    only = (
+        "control earth bennu-gamma 0.0",
+        "control bennu bennu-gamma 0.0",
+        "impact earth bennu-gamma 0.0 loc 0.3",
+    )
     assert [label for label, _ in dem.plan_tasks(plan, only)] == [
-        "control earth bennu-gamma 0.0 loc 0.3", "control bennu bennu-gamma 0.0 loc 0.3",
-        "impact earth bennu-gamma 0.0 loc 0.3"]
+        "control earth bennu-gamma 0.0 loc 0.3",
+        "control bennu bennu-gamma 0.0 loc 0.3",
+        "impact earth bennu-gamma 0.0 loc 0.3",
+    ]
     assert dem.run_reference(plan, root=root, only=only, log=lambda s: None) == []
     prov = dem.export_reference(plan, root=root, out=tmp_path / "data", replace=True)
     ref = dem.load_reference(tmp_path / "data")

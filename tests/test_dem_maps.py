@@ -15,17 +15,30 @@ def _impacts(outcomes_per_cell):
     rows = []
     for (speed, angle), outs in outcomes_per_cell.items():
         for o in outs:
-            rows.append({"gravity": "earth", "g": 9.81, "gamma_s": 0.0, "speed": speed, "angle_deg": angle,
-                         "froude": speed / math.sqrt(9.81 * drft.IMPACTOR_RADIUS), "outcome": o})
+            rows.append(
+                {
+                    "gravity": "earth",
+                    "g": 9.81,
+                    "gamma_s": 0.0,
+                    "speed": speed,
+                    "angle_deg": angle,
+                    "froude": speed / math.sqrt(9.81 * drft.IMPACTOR_RADIUS),
+                    "outcome": o,
+                }
+            )
     return pd.DataFrame(rows)
 
 
 def test_fractions_majority_and_colours():
-    cells = cell_fractions(_impacts({
-        (1.0, 20.0): ["full-stop", "full-stop", "full-stop"],
-        (2.0, 20.0): ["roll-out", "ricochet", "unresolved"],
-        (3.0, 20.0): ["roll-out", "roll-out", "ricochet"],
-    }))
+    cells = cell_fractions(
+        _impacts(
+            {
+                (1.0, 20.0): ["full-stop", "full-stop", "full-stop"],
+                (2.0, 20.0): ["roll-out", "ricochet", "unresolved"],
+                (3.0, 20.0): ["roll-out", "roll-out", "ricochet"],
+            }
+        )
+    )
     assert list(cells["n"]) == [3, 3, 3]
     fr = cells[[c for c in cells.columns if c.startswith("f_")]].sum(axis=1)
     np.testing.assert_allclose(fr, 1.0)

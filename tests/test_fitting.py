@@ -46,7 +46,9 @@ def test_steady_mean_needs_data():
 
 
 def test_tensile_table_puts_paper_values_beside():
-    t = tensile_table(pd.DataFrame({"gravity": ["earth", "earth"], "gamma_s": [0.1, 1.0], "peak_stress": [3.0, 40.0]}))
+    t = tensile_table(
+        pd.DataFrame({"gravity": ["earth", "earth"], "gamma_s": [0.1, 1.0], "peak_stress": [3.0, 40.0]})
+    )
     assert t["sigma_paper_fit"].iloc[0] == pytest.approx(0.988, rel=1e-3)
     assert t["sigma_paper_listed"].iloc[0] == 0.0133
     assert t["sigma_paper_fit"].iloc[1] == pytest.approx(26.93, rel=1e-3)

@@ -36,17 +36,41 @@ def _strict(text: str):
 
 
 def test_json_text_writes_non_finite_as_null():
-    obj = {"nan": float("nan"), "inf": np.float64(np.inf), "neg": np.float32(-np.inf), "arr": np.array([1.0, np.nan]),
-           "nested": [{"t": (np.inf, 2)}], "ok": 1.5}
-    assert _strict(json_text(obj)) == {"nan": None, "inf": None, "neg": None, "arr": [1.0, None],
-                                       "nested": [{"t": [None, 2]}], "ok": 1.5}
+    obj = {
+        "nan": float("nan"),
+        "inf": np.float64(np.inf),
+        "neg": np.float32(-np.inf),
+        "arr": np.array([1.0, np.nan]),
+        "nested": [{"t": (np.inf, 2)}],
+        "ok": 1.5,
+    }
+    assert _strict(json_text(obj)) == {
+        "nan": None,
+        "inf": None,
+        "neg": None,
+        "arr": [1.0, None],
+        "nested": [{"t": [None, 2]}],
+        "ok": 1.5,
+    }
 
 
 def test_json_text_numpy_paths_and_keys():
-    obj = {np.int64(3): np.bool_(True), "i": np.int32(7), "f": np.float32(0.5), "p": Path("/a/b"),
-           float("nan"): pd.NA, "df": pd.DataFrame({"x": [1.0, np.nan]})}
-    assert _strict(json_text(obj, sort_keys=True)) == {"3": True, "i": 7, "f": 0.5, "p": "/a/b", "nan": None,
-                                                       "df": [{"x": 1.0}, {"x": None}]}
+    obj = {
+        np.int64(3): np.bool_(True),
+        "i": np.int32(7),
+        "f": np.float32(0.5),
+        "p": Path("/a/b"),
+        float("nan"): pd.NA,
+        "df": pd.DataFrame({"x": [1.0, np.nan]}),
+    }
+    assert _strict(json_text(obj, sort_keys=True)) == {
+        "3": True,
+        "i": 7,
+        "f": 0.5,
+        "p": "/a/b",
+        "nan": None,
+        "df": [{"x": 1.0}, {"x": None}],
+    }
     assert type(_strict(json_text({"i": np.int64(2)}))["i"]) is int
 
 
@@ -83,8 +107,12 @@ def umask():
 def test_new_files_get_the_mode_open_would_give(tmp_path, umask, mask):
     umask(mask)
     df = pd.DataFrame({"a": [1.0]})
-    for p in (write_text(tmp_path / "t.txt", "x"), write_json(tmp_path / "j.json", {}),
-              write_csv(tmp_path / "c.csv", df, {"a": "m"}), Path(str(tmp_path / "c.csv") + ".units.json")):
+    for p in (
+        write_text(tmp_path / "t.txt", "x"),
+        write_json(tmp_path / "j.json", {}),
+        write_csv(tmp_path / "c.csv", df, {"a": "m"}),
+        Path(str(tmp_path / "c.csv") + ".units.json"),
+    ):
         assert stat.S_IMODE(p.stat().st_mode) == 0o666 & ~mask, p
 
 
@@ -132,15 +160,18 @@ def test_check_output_path_accepts_new_and_existing(tmp_path):
     assert check_output_path(str(tmp_path / "newdir"), directory=True) == tmp_path / "newdir"
 
 
-@pytest.mark.parametrize(("target", "kw", "accepted"), [
-    ("dir", {}, "a file path (this is an existing folder)"),
-    ("file", {"directory": True}, "a folder (this is an existing file)"),
-    ("file/x.csv", {}, "is a file)"),
-    ("file/sub/x.csv", {}, "is a file)"),
-    ("file/sub", {"directory": True}, "is a file)"),
-    ("file", {"exists_ok": False}, "does not exist yet"),
-    ("dir", {"directory": True, "exists_ok": False}, "does not exist yet"),
-])
+@pytest.mark.parametrize(
+    ("target", "kw", "accepted"),
+    [
+        ("dir", {}, "a file path (this is an existing folder)"),
+        ("file", {"directory": True}, "a folder (this is an existing file)"),
+        ("file/x.csv", {}, "is a file)"),
+        ("file/sub/x.csv", {}, "is a file)"),
+        ("file/sub", {"directory": True}, "is a file)"),
+        ("file", {"exists_ok": False}, "does not exist yet"),
+        ("dir", {"directory": True, "exists_ok": False}, "does not exist yet"),
+    ],
+)
 def test_check_output_path_refusals(tmp_path, target, kw, accepted):
     (tmp_path / "dir").mkdir()
     (tmp_path / "file").write_text("x")
@@ -174,14 +205,19 @@ def test_check_output_path_read_only_folder(tmp_path):
 
 # ----------------------------------------------------------------------------- the reader
 
-SCHEMA = Schema("test", (
-    Column("id", "text"),
-    Column("v", unit="m/s", lo=0.0, lo_open=True),
-    Column("kind", "category", choices=("a", "b")),
-    Column("n", "integer", lo=0.0, required=False),
-    Column("opt", missing_ok=True, required=False),
-    Column("b", lo=0.0, lo_open=True, inf_ok=True, required=False),
-), key="id", unique=("id",))
+SCHEMA = Schema(
+    "test",
+    (
+        Column("id", "text"),
+        Column("v", unit="m/s", lo=0.0, lo_open=True),
+        Column("kind", "category", choices=("a", "b")),
+        Column("n", "integer", lo=0.0, required=False),
+        Column("opt", missing_ok=True, required=False),
+        Column("b", lo=0.0, lo_open=True, inf_ok=True, required=False),
+    ),
+    key="id",
+    unique=("id",),
+)
 
 
 def _read(tmp_path, text: str | bytes):
@@ -203,34 +239,57 @@ def test_read_table_tolerates_bom_crlf_blank_lines_and_spaces(tmp_path):
     assert df["v"].tolist() == [1.0] and list(df.columns) == ["id", "v", "kind"]
 
 
-@pytest.mark.parametrize(("text", "message"), [
-    ("", "--in ({p}) = 'an empty file' is invalid"),
-    ("  \n\n", "--in ({p}) = 'an empty file' is invalid"),
-    ('"', "--in ({p}) = 'no header row' is invalid"),  # found by Hypothesis: a lone quote is one blank field
-    ("id,v,kind\n", "--in ({p}) = 'a header and no rows' is invalid"),
-    ("id,speed\nx,1\n", "--in ({p}) = 'missing column(s) v, kind' is invalid"),
-    ("id,v,v,kind\nx,1,1,a\n", "--in ({p}) = 'repeated column(s) v' is invalid"),
-    ("id,,kind\nx,1,a\n", "an empty name in the header (column 2)"),
-    ("id,v,kind\nx,1,a\ny,1,a,9\n", "--in ({p}), line 3 = '4 fields' is invalid; accepted: 3 fields, as in the header"),
-    ("id,v,kind\nx,1\n", "--in ({p}), line 2 = '2 fields' is invalid"),
-    ("id,v,kind\nx,1,a\ny,nan,a\n", "--in ({p}), row 2 (id 'y'), column 'v' = 'nan' is invalid; accepted: a finite "
-                                    "number > 0 m/s"),
-    ("id,v,kind\nx,inf,a\n", "row 1 (id 'x'), column 'v' = 'inf' is invalid"),
-    ("id,v,kind\nx,,a\n", "row 1 (id 'x'), column 'v' = '' is invalid"),
-    ("id,v,kind\nx,fast,a\n", "row 1 (id 'x'), column 'v' = 'fast' is invalid"),
-    ("id,v,kind\nx,0,a\n", "row 1 (id 'x'), column 'v' = '0' is invalid; accepted: a finite number > 0 m/s"),
-    ("id,v,kind\nx,1,banana\n", "row 1 (id 'x'), column 'kind' = 'banana' is invalid; accepted: one of a, b"),
-    ("id,v,kind\nx,1,\n", "row 1 (id 'x'), column 'kind' = '' is invalid"),
-    ("id,v,kind\n,1,a\n", "row 1, column 'id' = '' is invalid; accepted: non-empty text"),
-    ("id,v,kind\nx,1,a\nx,2,b\n", "row 2, column 'id' = 'x' is invalid; accepted: a value not used in any earlier row"),
-    ("id,v,kind,n\nx,1,a,1.5\n", "column 'n' = '1.5' is invalid; accepted: an integer >= 0"),
-    ("id,v,kind,n\nx,1,a,1e300\n", "column 'n' = '1e300' is invalid; accepted: an integer >= 0"),
-    ("id,v,kind,opt\nx,1,a,abc\n", "column 'opt' = 'abc' is invalid; accepted: a finite number or empty"),
-    ("id,v,kind,b\nx,1,a,-inf\n", "column 'b' = '-inf' is invalid; accepted: a number > 0 (inf allowed)"),
-    ('id,v,kind\n"x,1,a\n', "line"),  # an unterminated quote swallows the rest: too few fields
-    (b"\x89PNG\r\n\x1a\n\x00\x00\x00", "--in ({p}) = 'binary content (a NUL byte)' is invalid"),
-    ("id,v\n\xe9,1\n".encode("latin-1"), "--in ({p}) = 'bytes that are not UTF-8 text (at byte 5)' is invalid"),
-])
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("", "--in ({p}) = 'an empty file' is invalid"),
+        ("  \n\n", "--in ({p}) = 'an empty file' is invalid"),
+        (
+            '"',
+            "--in ({p}) = 'no header row' is invalid",
+        ),  # found by Hypothesis: a lone quote is one blank field
+        ("id,v,kind\n", "--in ({p}) = 'a header and no rows' is invalid"),
+        ("id,speed\nx,1\n", "--in ({p}) = 'missing column(s) v, kind' is invalid"),
+        ("id,v,v,kind\nx,1,1,a\n", "--in ({p}) = 'repeated column(s) v' is invalid"),
+        ("id,,kind\nx,1,a\n", "an empty name in the header (column 2)"),
+        (
+            "id,v,kind\nx,1,a\ny,1,a,9\n",
+            "--in ({p}), line 3 = '4 fields' is invalid; accepted: 3 fields, as in the header",
+        ),
+        ("id,v,kind\nx,1\n", "--in ({p}), line 2 = '2 fields' is invalid"),
+        (
+            "id,v,kind\nx,1,a\ny,nan,a\n",
+            "--in ({p}), row 2 (id 'y'), column 'v' = 'nan' is invalid; accepted: a finite number > 0 m/s",
+        ),
+        ("id,v,kind\nx,inf,a\n", "row 1 (id 'x'), column 'v' = 'inf' is invalid"),
+        ("id,v,kind\nx,,a\n", "row 1 (id 'x'), column 'v' = '' is invalid"),
+        ("id,v,kind\nx,fast,a\n", "row 1 (id 'x'), column 'v' = 'fast' is invalid"),
+        (
+            "id,v,kind\nx,0,a\n",
+            "row 1 (id 'x'), column 'v' = '0' is invalid; accepted: a finite number > 0 m/s",
+        ),
+        (
+            "id,v,kind\nx,1,banana\n",
+            "row 1 (id 'x'), column 'kind' = 'banana' is invalid; accepted: one of a, b",
+        ),
+        ("id,v,kind\nx,1,\n", "row 1 (id 'x'), column 'kind' = '' is invalid"),
+        ("id,v,kind\n,1,a\n", "row 1, column 'id' = '' is invalid; accepted: non-empty text"),
+        (
+            "id,v,kind\nx,1,a\nx,2,b\n",
+            "row 2, column 'id' = 'x' is invalid; accepted: a value not used in any earlier row",
+        ),
+        ("id,v,kind,n\nx,1,a,1.5\n", "column 'n' = '1.5' is invalid; accepted: an integer >= 0"),
+        ("id,v,kind,n\nx,1,a,1e300\n", "column 'n' = '1e300' is invalid; accepted: an integer >= 0"),
+        ("id,v,kind,opt\nx,1,a,abc\n", "column 'opt' = 'abc' is invalid; accepted: a finite number or empty"),
+        ("id,v,kind,b\nx,1,a,-inf\n", "column 'b' = '-inf' is invalid; accepted: a number > 0 (inf allowed)"),
+        ('id,v,kind\n"x,1,a\n', "line"),  # an unterminated quote swallows the rest: too few fields
+        (b"\x89PNG\r\n\x1a\n\x00\x00\x00", "--in ({p}) = 'binary content (a NUL byte)' is invalid"),
+        (
+            "id,v\n\xe9,1\n".encode("latin-1"),
+            "--in ({p}) = 'bytes that are not UTF-8 text (at byte 5)' is invalid",
+        ),
+    ],
+)
 def test_read_table_refusals_name_row_and_column(tmp_path, text, message):
     with pytest.raises(drft.ParameterError) as err:
         _read(tmp_path, text)
@@ -255,7 +314,9 @@ def test_validate_frame_reports_frames_too():
     df = pd.DataFrame({"id": ["x", "y"], "v": [1.0, np.nan], "kind": ["a", "b"]}, index=[10, 20])
     with pytest.raises(drft.ParameterError) as err:
         validate_frame(df, SCHEMA, parameter="runs")
-    assert str(err.value) == ("runs, row 2 (id 'y'), column 'v' = nan is invalid; accepted: a finite number > 0 m/s")
+    assert str(err.value) == (
+        "runs, row 2 (id 'y'), column 'v' = nan is invalid; accepted: a finite number > 0 m/s"
+    )
     good = validate_frame(df.fillna(2.0), SCHEMA, parameter="runs")
     assert list(good.index) == [10, 20] and good["v"].tolist() == [1.0, 2.0]
     with pytest.raises(drft.ParameterError, match="runs = 'no rows'"):

@@ -13,8 +13,12 @@ import drft
 from drft._solver import tractions
 
 A = drft.IMPACTOR_RADIUS
-MOON_CASE = {"gravity": "moon", "speed": 1.628, "angle_deg": 35.0,
-             "medium": drft.Medium(alpha_model="normal", zeta=3.36e6)}
+MOON_CASE = {
+    "gravity": "moon",
+    "speed": 1.628,
+    "angle_deg": 35.0,
+    "medium": drft.Medium(alpha_model="normal", zeta=3.36e6),
+}
 
 
 def dense_reference(case, settings=drft.SolverSettings()):
@@ -24,7 +28,9 @@ def dense_reference(case, settings=drft.SolverSettings()):
     imp, med = drft.Impactor(), case.get("medium", drft.Medium())
     k = drft.coefficients(imp, med, g)
     y0 = drft.initial_state(imp, g, case["speed"], case["angle_deg"])
-    f = jax.jit(lambda y: jnp.stack(tractions(y, k, med.alpha_model, settings.n_gauss, settings.cohesion_depth)))
+    f = jax.jit(
+        lambda y: jnp.stack(tractions(y, k, med.alpha_model, settings.n_gauss, settings.cohesion_depth))
+    )
 
     def rhs(_, y):
         fx, fz, tq, pw, wet = np.asarray(f(jnp.asarray(y)))
@@ -39,12 +45,19 @@ def ref_min_bottom(rhs, y0, t_end):
     z = sol.sol(tt)[1]
     i = int(np.argmin(z))
     lo, hi = tt[max(i - 1, 0)], tt[min(i + 1, len(tt) - 1)]
-    res = minimize_scalar(lambda t: sol.sol(t)[1], bounds=(lo, hi), method="bounded", options={"xatol": 1e-12})
+    res = minimize_scalar(
+        lambda t: sol.sol(t)[1], bounds=(lo, hi), method="bounded", options={"xatol": 1e-12}
+    )
     return res.fun, sol
 
 
-@pytest.mark.parametrize("case", [MOON_CASE, {"gravity": "earth", "speed": 3.0, "angle_deg": 40.0,
-                                              "medium": drft.Medium(cohesion=1000.0)}])
+@pytest.mark.parametrize(
+    "case",
+    [
+        MOON_CASE,
+        {"gravity": "earth", "speed": 3.0, "angle_deg": 40.0, "medium": drft.Medium(cohesion=1000.0)},
+    ],
+)
 def test_max_depth_is_the_exact_minimum(case):
     tr = drft.simulate(**case)
     g, y0, rhs = dense_reference(case)

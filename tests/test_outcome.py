@@ -12,7 +12,9 @@ def run(x, bottom, contact, u=None, w=None, **kw):
     n = len(x)
     u = np.zeros(n) if u is None else u
     w = np.zeros(n) if w is None else w
-    return drft.classify(np.asarray(x, float), np.asarray(bottom, float), contact, u, w, radius=1.0, g=1.0, **kw)
+    return drft.classify(
+        np.asarray(x, float), np.asarray(bottom, float), contact, u, w, radius=1.0, g=1.0, **kw
+    )
 
 
 def test_full_stop_inside_crater():
@@ -48,7 +50,10 @@ def test_hop_back_into_crater_is_not_ricochet():
 def test_threshold_edges_are_named_parameters():
     x = np.linspace(0, 4.5, 50)
     assert run(x, -0.1 * np.ones(50), np.ones(50, bool)) == "roll-out"
-    assert run(x, -0.1 * np.ones(50), np.ones(50, bool), thresholds=drft.OutcomeThresholds(crater_length=5.0)) == "full-stop"
+    assert (
+        run(x, -0.1 * np.ones(50), np.ones(50, bool), thresholds=drft.OutcomeThresholds(crater_length=5.0))
+        == "full-stop"
+    )
 
 
 @pytest.mark.parametrize(
@@ -96,7 +101,10 @@ def test_ploughing_on_buried_is_a_full_stop():
     # (KE = 0.5 * 0.3^2 = 0.045 < 0.5 - 0.2): trapped, a full-stop by the named rule.
     u = np.full(60, 0.3)
     assert run(x, bottom, np.ones(60, bool), u=u) == "full-stop"
-    assert run(x, bottom, np.ones(60, bool), u=u, thresholds=drft.OutcomeThresholds(trapped=False)) == "unresolved"
+    assert (
+        run(x, bottom, np.ones(60, bool), u=u, thresholds=drft.OutcomeThresholds(trapped=False))
+        == "unresolved"
+    )
     # Fast enough to get out (KE = 2): still ploughing, unresolved.
     assert run(x, bottom, np.ones(60, bool), u=np.full(60, 2.0)) == "unresolved"
 

@@ -14,11 +14,17 @@ from drft._solver import make_pool_solver
 
 def _cases():
     imp = drft.Impactor()
-    rows = [(g, v, a, c) for g in (9.81, 6.27e-5) for c in (0.0, 2.67)
-            for v, a in ((2.0, 20.0), (4.5, 50.0), (6.5, 65.0))]
+    rows = [
+        (g, v, a, c)
+        for g in (9.81, 6.27e-5)
+        for c in (0.0, 2.67)
+        for v, a in ((2.0, 20.0), (4.5, 50.0), (6.5, 65.0))
+    ]
     y0 = np.stack([drft.initial_state(imp, g, drft.froude_scaled_speed(v, g), a) for g, v, a, _ in rows])
     ks = [drft.coefficients(imp, drft.Medium(cohesion=c), g) for g, _, _, c in rows]
-    k = drft.Coefficients(*(np.array([float(getattr(q, n)) for q in ks]) for n in ("k_alpha", "k_lam", "k_coh")))
+    k = drft.Coefficients(
+        *(np.array([float(getattr(q, n)) for q in ks]) for n in ("k_alpha", "k_lam", "k_coh"))
+    )
     return y0, k
 
 
@@ -33,8 +39,9 @@ def test_pool_equals_the_chunked_diffrax_solve_step_for_step():
     pool = make_pool_solver("li2013", s, stop_when_decided=True, width=4)
     pad = np.concatenate([np.arange(12), np.zeros(4, int)])
     kk = drft.Coefficients(*(jnp.asarray(np.asarray(q)[pad]) for q in (k.k_alpha, k.k_lam, k.k_coh)))
-    t_end, y_end, status, steps, obs = pool(jnp.asarray(y0[pad]), jnp.asarray(o0[pad]), kk, thr_a,
-                                            jnp.asarray(12, jnp.int32))
+    t_end, y_end, status, steps, obs = pool(
+        jnp.asarray(y0[pad]), jnp.asarray(o0[pad]), kk, thr_a, jnp.asarray(12, jnp.int32)
+    )
     np.testing.assert_array_equal(np.asarray(steps)[:12], np.asarray(ref[3]))
     np.testing.assert_array_equal(np.asarray(status)[:12], np.asarray(ref[2]))
     np.testing.assert_allclose(np.asarray(t_end)[:12], np.asarray(ref[0])[:, -1], rtol=1e-12)
@@ -52,8 +59,12 @@ def _nan_alpha(beta, gamma):
 
 
 def test_a_nan_solution_is_failed_and_unresolved_in_simulate():
-    tr = drft.simulate(speed=2.0, angle_deg=30.0, medium=drft.Medium(alpha_model=_nan_alpha, zeta=1e6),
-                       settings=drft.SolverSettings(max_steps=200))
+    tr = drft.simulate(
+        speed=2.0,
+        angle_deg=30.0,
+        medium=drft.Medium(alpha_model=_nan_alpha, zeta=1e6),
+        settings=drft.SolverSettings(max_steps=200),
+    )
     assert tr.status in ("failed", "max_steps") and tr.outcome == "unresolved"
 
 
@@ -61,8 +72,14 @@ def test_a_nan_solution_is_failed_and_unresolved_in_sweeps():
     imp = drft.Impactor()
     y0 = np.stack([drft.initial_state(imp, 9.81, 2.0, 30.0)] * 3)
     k = drft.coefficients(imp, drft.Medium(), 9.81)
-    batch = simulate_batch(y0, k, alpha_model=_nan_alpha, settings=drft.SolverSettings(max_steps=200),
-                           stop_when_decided=True, samples=False)
+    batch = simulate_batch(
+        y0,
+        k,
+        alpha_model=_nan_alpha,
+        settings=drft.SolverSettings(max_steps=200),
+        stop_when_decided=True,
+        samples=False,
+    )
     for s, o in zip(batch.status, batch.obs, strict=True):
         assert drft.STATUS[int(s)] in ("failed", "max_steps")
         assert drft.classify_observed(o, drft.STATUS[int(s)], batch.final[0]) == "unresolved"

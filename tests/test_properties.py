@@ -27,13 +27,18 @@ from analysis.fitting import PLATE_RUNS
 from analysis.tables import SWEEP_SCHEMA
 
 # No example database: it would leave a .hypothesis/ folder in the work tree.
-_COMMON = {"database": None, "deadline": None, "suppress_health_check": [HealthCheck.too_slow, HealthCheck.data_too_large]}
+_COMMON = {
+    "database": None,
+    "deadline": None,
+    "suppress_health_check": [HealthCheck.too_slow, HealthCheck.data_too_large],
+}
 settings.register_profile("properties", max_examples=100, **_COMMON)
 settings.register_profile("long", max_examples=10_000, **_COMMON)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "properties"))
 
 
 # ----------------------------------------------------------------------------- JSON
+
 
 def _strict_loads(text: str):
     def refuse(token):
@@ -43,16 +48,25 @@ def _strict_loads(text: str):
 
 
 _scalars = st.one_of(
-    st.none(), st.booleans(), st.integers(-(2**70), 2**70), st.floats(), st.text(max_size=8),
-    st.floats().map(np.float64), st.floats(width=32).map(np.float32), st.integers(-(2**63), 2**63 - 1).map(np.int64),
+    st.none(),
+    st.booleans(),
+    st.integers(-(2**70), 2**70),
+    st.floats(),
+    st.text(max_size=8),
+    st.floats().map(np.float64),
+    st.floats(width=32).map(np.float32),
+    st.integers(-(2**63), 2**63 - 1).map(np.int64),
     st.booleans().map(np.bool_),
     hnp.arrays(np.float64, hnp.array_shapes(min_dims=0, max_dims=2, max_side=3)),
     hnp.arrays(np.int32, hnp.array_shapes(max_dims=1, max_side=3)),
 )
 _objects = st.recursive(
     _scalars,
-    lambda inner: st.one_of(st.lists(inner, max_size=4), st.tuples(inner, inner),
-                            st.dictionaries(st.text(max_size=5), inner, max_size=4)),
+    lambda inner: st.one_of(
+        st.lists(inner, max_size=4),
+        st.tuples(inner, inner),
+        st.dictionaries(st.text(max_size=5), inner, max_size=4),
+    ),
     max_leaves=20,
 )
 
@@ -78,6 +92,7 @@ def test_json_text_parses_strictly_and_round_trips_finite_values(obj, indent):
 
 
 # ----------------------------------------------------------------------------- the table reader
+
 
 def _csv_text(header, rows) -> str:
     buf = io.StringIO()
@@ -109,11 +124,14 @@ _positive = st.floats(min_value=1e-6, max_value=1e6, allow_nan=False, allow_infi
 @st.composite
 def plate_runs(draw, min_rows=1):
     n = draw(st.integers(min_rows, 6))
-    ids = draw(st.lists(st.text("abcdef0123456789-", min_size=1, max_size=8), min_size=n, max_size=n, unique=True))
+    ids = draw(
+        st.lists(st.text("abcdef0123456789-", min_size=1, max_size=8), min_size=n, max_size=n, unique=True)
+    )
     speeds = draw(st.lists(_positive, min_size=n, max_size=n))
     heights = draw(st.lists(_positive, min_size=n, max_size=n))
-    return ["run_id", "speed", "height"], [list(r) for r in zip(ids, map(repr, speeds), map(repr, heights),
-                                                                   strict=True)]
+    return ["run_id", "speed", "height"], [
+        list(r) for r in zip(ids, map(repr, speeds), map(repr, heights), strict=True)
+    ]
 
 
 @given(plate_runs())
@@ -167,12 +185,35 @@ def _number_ok(token: str) -> bool:
     return math.isfinite(x) and x > 0
 
 
-_bad_tokens = st.sampled_from(["nan", "NaN", "inf", "-inf", "Infinity", "", " ", "abc", "1e999", "-1", "0", "True",
-                               "1,5", '"', "NA", "null"])
+_bad_tokens = st.sampled_from(
+    [
+        "nan",
+        "NaN",
+        "inf",
+        "-inf",
+        "Infinity",
+        "",
+        " ",
+        "abc",
+        "1e999",
+        "-1",
+        "0",
+        "True",
+        "1,5",
+        '"',
+        "NA",
+        "null",
+    ]
+)
 
 
-@given(plate_runs(), st.data(), st.one_of(_bad_tokens, st.text(st.characters(exclude_categories=("Cs",),
-                                                                              exclude_characters="\x00"), max_size=6)))
+@given(
+    plate_runs(),
+    st.data(),
+    st.one_of(
+        _bad_tokens, st.text(st.characters(exclude_categories=("Cs",), exclude_characters="\x00"), max_size=6)
+    ),
+)
 def test_a_bad_cell_is_named_by_row_and_column(table, data, token):
     header, rows = table
     i = data.draw(st.integers(0, len(rows) - 1))
@@ -188,13 +229,26 @@ def test_a_bad_cell_is_named_by_row_and_column(table, data, token):
     assert f"row {i + 1} (run_id {rows[i][0]!r}), column {column!r} = {token!r} is invalid" in msg, msg
 
 
-@given(st.data(), st.sampled_from(["outcome", "gravity", "speed", "angle_deg", "g"]),
-       st.sampled_from(["banana", "", "nan", "-inf", "1e400", "x"]))
+@given(
+    st.data(),
+    st.sampled_from(["outcome", "gravity", "speed", "angle_deg", "g"]),
+    st.sampled_from(["banana", "", "nan", "-inf", "1e400", "x"]),
+)
 def test_sweep_tables_with_a_bad_cell(data, column, token):
     n = data.draw(st.integers(1, 5))
     header = ["g", "gravity", "speed", "froude", "angle_deg", "gamma_s", "outcome"]
-    rows = [["9.81", "earth", repr(data.draw(_positive)), "3.0", "40", "0", data.draw(st.sampled_from(drft.OUTCOMES))]
-            for _ in range(n)]
+    rows = [
+        [
+            "9.81",
+            "earth",
+            repr(data.draw(_positive)),
+            "3.0",
+            "40",
+            "0",
+            data.draw(st.sampled_from(drft.OUTCOMES)),
+        ]
+        for _ in range(n)
+    ]
     i = data.draw(st.integers(0, n - 1))
     assume(not (column == "gravity" and token not in ("", " ")))  # any other text is a gravity's name
     rows[i][header.index(column)] = token
@@ -205,13 +259,18 @@ def test_sweep_tables_with_a_bad_cell(data, column, token):
 
 # ----------------------------------------------------------------------------- whole-or-nothing writes
 
+
 class _Boom:
     def __str__(self):
         raise RuntimeError("boom")
 
 
-@given(st.text(max_size=50), st.lists(st.floats(allow_nan=False, width=32), min_size=1, max_size=8),
-       st.one_of(st.none(), st.integers(0, 7)), st.booleans())
+@given(
+    st.text(max_size=50),
+    st.lists(st.floats(allow_nan=False, width=32), min_size=1, max_size=8),
+    st.one_of(st.none(), st.integers(0, 7)),
+    st.booleans(),
+)
 def test_writes_leave_the_old_file_or_the_new_one(old, values, fail_at, fail_rename):
     with tempfile.TemporaryDirectory() as d:
         p = Path(d) / "t.csv"

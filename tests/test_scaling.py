@@ -41,8 +41,12 @@ def test_symbolic_report_strings():
 
 
 def test_numerical_collapse_and_its_failure():
-    rep = scaling.numerical_collapse(froude=6.0, angle_deg=35.0, cohesion_earth=200.0,
-                                     settings=drft.SolverSettings(rtol=1e-10, atol=1e-12, t_max=8.0))
+    rep = scaling.numerical_collapse(
+        froude=6.0,
+        angle_deg=35.0,
+        cohesion_earth=200.0,
+        settings=drft.SolverSettings(rtol=1e-10, atol=1e-12, t_max=8.0),
+    )
     assert rep["max_deviation"] < 1e-6
     assert rep["outcomes_agree"]
     assert rep["max_deviation_unscaled"] > 0.1
@@ -61,8 +65,12 @@ def test_pi5_and_published_values_by_hand():
     assert c["B_rc"] == pytest.approx(55 - 26 / (1 + 2440.6 * q**-1.1292), rel=1e-12)
     assert c["A_ro"] == pytest.approx(0.0017 * q**0.6128 + 0.85, rel=1e-12)
     assert c["B_ro"] == pytest.approx(55 - 54.9925 / (1 + 828.8175 * q**-1.0423), rel=1e-12)
-    assert separation.published_coefficients(9.81, 0.0) == {"A_rc": 0.65, "B_rc": 29.0, "A_ro": 0.85,
-                                                            "B_ro": pytest.approx(0.0075)}
+    assert separation.published_coefficients(9.81, 0.0) == {
+        "A_rc": 0.65,
+        "B_rc": 29.0,
+        "A_ro": 0.85,
+        "B_ro": pytest.approx(0.0075),
+    }
 
 
 def test_published_lines_have_no_real_angle_on_cohesive_bennu_grid():
@@ -81,7 +89,11 @@ def _synthetic_map(A_rc, B_rc, A_ro, B_ro, g=9.81, gamma_s=0.0, c_g=1e5):
         p = float(separation.pi5(v, g, gamma_s, c_g=c_g))
         for th in angles:
             t2 = math.radians(th) ** 2
-            out = "ricochet" if t2 < A_rc - B_rc / p**2 else ("roll-out" if t2 < A_ro - B_ro / p**2 else "full-stop")
+            out = (
+                "ricochet"
+                if t2 < A_rc - B_rc / p**2
+                else ("roll-out" if t2 < A_ro - B_ro / p**2 else "full-stop")
+            )
             rows.append({"g": g, "gamma_s": gamma_s, "speed": v, "angle_deg": th, "outcome": out})
     return pd.DataFrame(rows)
 
@@ -95,8 +107,12 @@ def test_fit_recovers_synthetic_lines():
     assert ro["A"] == pytest.approx(0.8, rel=0.01) and ro["B"] == pytest.approx(20.0, rel=0.1)
     assert 0 < rc["A_err"] < 0.01
     # Joint fit of c_g over cohesive maps at two gravities.
-    both = pd.concat([_synthetic_map(0.5, 300.0, 0.8, 1.0, g=9.81, gamma_s=1e-5, c_g=3e4),
-                      _synthetic_map(0.5, 300.0, 0.8, 1.0, g=1.625, gamma_s=2e-5, c_g=3e4)])
+    both = pd.concat(
+        [
+            _synthetic_map(0.5, 300.0, 0.8, 1.0, g=9.81, gamma_s=1e-5, c_g=3e4),
+            _synthetic_map(0.5, 300.0, 0.8, 1.0, g=1.625, gamma_s=2e-5, c_g=3e4),
+        ]
+    )
     fit = separation.fit_separation(both, "rc", fit_cg=True, c_g=1e4)
     assert fit["c_g"] == pytest.approx(3e4, rel=0.05)
 
@@ -132,7 +148,9 @@ def test_trajectory_contours_collapse_in_scaled_coordinates():
         e = sub[sub["gravity"] == "earth"]
         b = sub[sub["gravity"] == "bennu"]
         n = min(len(e), len(b)) - 1
-        assert np.max(np.abs(e["z_scaled"].to_numpy()[:n] - b["z_scaled"].to_numpy()[:n])) < 1e-4  # default rtol 1e-6
+        assert (
+            np.max(np.abs(e["z_scaled"].to_numpy()[:n] - b["z_scaled"].to_numpy()[:n])) < 1e-4
+        )  # default rtol 1e-6
         assert len(set(sub["outcome"])) == 1
     assert "x / a" == fig.axes[0].get_xlabel()
 

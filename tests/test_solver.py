@@ -67,19 +67,34 @@ def test_vertical_impact_matches_independent_1d_quadrature():
         return y[1] + 1e-9
 
     stopped.terminal = True
-    ref = solve_ivp(rhs, (0, t[-1]), [y0[1], y0[4]], t_eval=t[t <= t[-1]], rtol=1e-11, atol=1e-13,
-                    method="DOP853", events=stopped)
+    ref = solve_ivp(
+        rhs,
+        (0, t[-1]),
+        [y0[1], y0[4]],
+        t_eval=t[t <= t[-1]],
+        rtol=1e-11,
+        atol=1e-13,
+        method="DOP853",
+        events=stopped,
+    )
     n = len(ref.t)
     assert n > 10
     np.testing.assert_allclose(traj.state[:n, 1] / A, ref.y[0], atol=2e-6)
-    assert np.allclose(traj.state[:, 0], 0.0) and np.allclose(traj.state[:, 5], 0.0)  # no sideways motion, spin
+    assert np.allclose(traj.state[:, 0], 0.0) and np.allclose(
+        traj.state[:, 5], 0.0
+    )  # no sideways motion, spin
 
 
 @pytest.mark.parametrize("model", ["li2013", "normal"])
 def test_energy_bookkeeping(model):
     medium = drft.Medium(alpha_model=model, cohesion=20.0)
-    traj = drft.simulate(gravity="moon", speed=1.2, angle_deg=30.0, medium=medium,
-                         settings=drft.SolverSettings(rtol=1e-9, atol=1e-11))
+    traj = drft.simulate(
+        gravity="moon",
+        speed=1.2,
+        angle_deg=30.0,
+        medium=medium,
+        settings=drft.SolverSettings(rtol=1e-9, atol=1e-11),
+    )
     m, g, a = traj.mass, traj.g, traj.radius
     x, z, phi, u, w, om = traj.state.T
     energy = 0.5 * m * (u**2 + w**2) + 0.25 * m * a**2 * om**2 + m * g * z
@@ -94,7 +109,9 @@ def test_vmap_equals_loop():
     cases = [(9.81, 1.0, 20.0), (9.81, 4.0, 45.0), (1.625, 2.0, 70.0), (6.27e-5, 0.004, 30.0)]
     y0 = np.stack([drft.initial_state(impactor, g, v, th) for g, v, th in cases])
     ks = [drft.coefficients(impactor, medium, g) for g, _, _ in cases]
-    k = drft.Coefficients(*(np.array([float(getattr(q, f)) for q in ks]) for f in ("k_alpha", "k_lam", "k_coh")))
+    k = drft.Coefficients(
+        *(np.array([float(getattr(q, f)) for q in ks]) for f in ("k_alpha", "k_lam", "k_coh"))
+    )
     batch = drft.simulate_batch(y0, k, settings=settings, chunk=3)
     for i, (g, v, th) in enumerate(cases):
         tu = math.sqrt(A / g)
@@ -144,9 +161,20 @@ def test_gravity_collapse_with_froude_and_bond_scaling():
         g = drft.GRAVITY[name]
         v = drft.speed_from_froude(fr, g)
         med = drft.Medium(cohesion=c_earth * g / drft.EARTH_GRAVITY)
-        curves.append(dimless(drft.simulate(gravity=g, speed=v, angle_deg=40.0, medium=med, settings=settings)))
-        unscaled.append(dimless(drft.simulate(gravity=g, speed=v, angle_deg=40.0,
-                                              medium=drft.Medium(cohesion=c_earth), settings=settings)))
+        curves.append(
+            dimless(drft.simulate(gravity=g, speed=v, angle_deg=40.0, medium=med, settings=settings))
+        )
+        unscaled.append(
+            dimless(
+                drft.simulate(
+                    gravity=g,
+                    speed=v,
+                    angle_deg=40.0,
+                    medium=drft.Medium(cohesion=c_earth),
+                    settings=settings,
+                )
+            )
+        )
     (t0, y0) = curves[0]
     for t, y in curves[1:]:
         n = min(len(t), len(t0)) - 1  # the terminal sample can differ by a step
@@ -200,8 +228,13 @@ def test_max_steps_is_unresolved():
 
 
 def test_sweep_grid_shape_and_froude_scaling():
-    res = drft.sweep(["earth", "bennu"], [0.0, 10.0], speeds_earth=(1.0, 5.0), angles_deg=(20.0, 60.0),
-                     cohesion_scaling="bond")
+    res = drft.sweep(
+        ["earth", "bennu"],
+        [0.0, 10.0],
+        speeds_earth=(1.0, 5.0),
+        angles_deg=(20.0, 60.0),
+        cohesion_scaling="bond",
+    )
     assert len(res.g) == 16
     fr = res.froude.reshape(2, 2, 2, 2)
     np.testing.assert_allclose(fr[0], fr[1], rtol=1e-12)  # same Froude numbers on Earth and Bennu

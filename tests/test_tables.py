@@ -47,7 +47,9 @@ def test_a_nan_speed_is_refused_naming_its_run_not_dropped():
     bad.loc[2, "speed"] = np.nan
     with pytest.raises(drft.ParameterError) as err:
         fit_plate(bad, recs, rho_c=2132.0)
-    assert str(err.value).startswith(f"runs, row 3 (run_id {bad.loc[2, 'run_id']!r}), column 'speed' = nan is invalid")
+    assert str(err.value).startswith(
+        f"runs, row 3 (run_id {bad.loc[2, 'run_id']!r}), column 'speed' = nan is invalid"
+    )
 
 
 def test_a_nan_speed_in_a_file_names_the_file_row_and_column(tmp_path):
@@ -61,17 +63,22 @@ def test_a_nan_speed_in_a_file_names_the_file_row_and_column(tmp_path):
     p.write_text("\n".join([head, *rows]) + "\n")
     with pytest.raises(drft.ParameterError) as err:
         read_table(p, PLATE_RUNS, parameter="FILE")
-    assert str(err.value) == (f"FILE ({p}), row 5 (run_id {fields[0]!r}), column 'speed' = 'nan' is invalid; "
-                              "accepted: a finite number > 0 m/s")
+    assert str(err.value) == (
+        f"FILE ({p}), row 5 (run_id {fields[0]!r}), column 'speed' = 'nan' is invalid; "
+        "accepted: a finite number > 0 m/s"
+    )
 
 
-@pytest.mark.parametrize(("table", "column", "value", "accepted"), [
-    ("runs", "height", 0.0, "a finite number > 0 m"),
-    ("runs", "speed", -0.1, "a finite number > 0 m/s"),
-    ("runs", "speed", np.inf, "a finite number > 0 m/s"),
-    ("records", "fx", np.nan, "a finite number N/m"),
-    ("records", "depth_centroid", 0.0, "a finite number > 0 m"),
-])
+@pytest.mark.parametrize(
+    ("table", "column", "value", "accepted"),
+    [
+        ("runs", "height", 0.0, "a finite number > 0 m"),
+        ("runs", "speed", -0.1, "a finite number > 0 m/s"),
+        ("runs", "speed", np.inf, "a finite number > 0 m/s"),
+        ("records", "fx", np.nan, "a finite number N/m"),
+        ("records", "depth_centroid", 0.0, "a finite number > 0 m"),
+    ],
+)
 def test_fit_plate_refuses_bad_cells_in_frames(table, column, value, accepted):
     runs, recs = _bundled()
     runs = _earth0(runs)
@@ -80,7 +87,9 @@ def test_fit_plate_refuses_bad_cells_in_frames(table, column, value, accepted):
     with pytest.raises(drft.ParameterError) as err:
         fit_plate(frames["runs"], frames["records"], rho_c=2132.0)
     msg = str(err.value)
-    assert msg.startswith(f"{table}, row {7 % len(frames[table]) + 1} (run_id ") and f"column {column!r}" in msg
+    assert (
+        msg.startswith(f"{table}, row {7 % len(frames[table]) + 1} (run_id ") and f"column {column!r}" in msg
+    )
     assert msg.endswith(f"accepted: {accepted}")
 
 
@@ -109,12 +118,26 @@ def test_fit_plate_refuses_missing_records_columns_and_arguments():
 
 def _sweep_rows(n=6):
     speeds = np.linspace(1.0, 3.0, n)
-    return pd.DataFrame({
-        "g": 9.81, "gravity": "earth", "speed": speeds, "froude": speeds / np.sqrt(9.81 * drft.IMPACTOR_RADIUS),
-        "angle_deg": np.linspace(20.0, 70.0, n), "cohesion": 0.0, "gamma_s": 0.0, "bond_c": np.inf,
-        "outcome": [drft.OUTCOMES[i % 3] for i in range(n)], "status": "rest", "t_end": 0.1, "max_depth": 1e-3,
-        "x_final": 0.05, "z_final": 0.0, "runout": [np.nan] + [0.01] * (n - 1), "n_steps": 100,
-    })
+    return pd.DataFrame(
+        {
+            "g": 9.81,
+            "gravity": "earth",
+            "speed": speeds,
+            "froude": speeds / np.sqrt(9.81 * drft.IMPACTOR_RADIUS),
+            "angle_deg": np.linspace(20.0, 70.0, n),
+            "cohesion": 0.0,
+            "gamma_s": 0.0,
+            "bond_c": np.inf,
+            "outcome": [drft.OUTCOMES[i % 3] for i in range(n)],
+            "status": "rest",
+            "t_end": 0.1,
+            "max_depth": 1e-3,
+            "x_final": 0.05,
+            "z_final": 0.0,
+            "runout": [np.nan] + [0.01] * (n - 1),
+            "n_steps": 100,
+        }
+    )
 
 
 def test_sweep_table_round_trips_through_write_csv(tmp_path):
@@ -126,15 +149,18 @@ def test_sweep_table_round_trips_through_write_csv(tmp_path):
     assert back["n_steps"].dtype == np.int64 and back["bond_c"].iloc[0] == np.inf
 
 
-@pytest.mark.parametrize(("column", "value", "accepted"), [
-    ("outcome", "banana", "one of full-stop, roll-out, ricochet, unresolved"),
-    ("gravity", "", "non-empty text"),
-    ("angle_deg", "95", "a finite number in (0, 90] deg"),
-    ("speed", "0", "a finite number > 0 m/s"),
-    ("g", "inf", "a finite number > 0 m/s^2"),
-    ("n_steps", "2.5", "an integer >= 0"),
-    ("runout", "far", "a finite number m or empty"),
-])
+@pytest.mark.parametrize(
+    ("column", "value", "accepted"),
+    [
+        ("outcome", "banana", "one of full-stop, roll-out, ricochet, unresolved"),
+        ("gravity", "", "non-empty text"),
+        ("angle_deg", "95", "a finite number in (0, 90] deg"),
+        ("speed", "0", "a finite number > 0 m/s"),
+        ("g", "inf", "a finite number > 0 m/s^2"),
+        ("n_steps", "2.5", "an integer >= 0"),
+        ("runout", "far", "a finite number m or empty"),
+    ],
+)
 def test_map_table_refusals(tmp_path, column, value, accepted):
     df = _sweep_rows().astype({column: object})
     df.loc[3, column] = value
@@ -142,7 +168,10 @@ def test_map_table_refusals(tmp_path, column, value, accepted):
     df.to_csv(p, index=False)
     with pytest.raises(drft.ParameterError) as err:
         read_table(p, SWEEP_SCHEMA, parameter="--from-csv")
-    assert str(err.value) == f"--from-csv ({p}), row 4, column {column!r} = {value!r} is invalid; accepted: {accepted}"
+    assert (
+        str(err.value)
+        == f"--from-csv ({p}), row 4, column {column!r} = {value!r} is invalid; accepted: {accepted}"
+    )
 
 
 def test_map_table_needs_what_a_map_needs(tmp_path):
@@ -150,7 +179,9 @@ def test_map_table_needs_what_a_map_needs(tmp_path):
     _sweep_rows().drop(columns=["froude", "outcome", "status"]).to_csv(p, index=False)
     with pytest.raises(drft.ParameterError, match="'missing column.s. froude, outcome'"):
         read_table(p, SWEEP_SCHEMA, parameter="--from-csv")
-    _sweep_rows()[["g", "gravity", "speed", "froude", "angle_deg", "gamma_s", "outcome"]].to_csv(p, index=False)
+    _sweep_rows()[["g", "gravity", "speed", "froude", "angle_deg", "gamma_s", "outcome"]].to_csv(
+        p, index=False
+    )
     assert len(read_table(p, SWEEP_SCHEMA, parameter="--from-csv")) == 6
 
 
@@ -183,9 +214,15 @@ def test_published_lines_on_grid_refuses_empty_grids():
     assert separation.published_lines_on_grid(9.81, 0.0, [1.0], [20.0])["pi5_min"] > 0
 
 
-@pytest.mark.parametrize(("kw", "name"), [({"froude": -1.0}, "froude"), ({"angle_deg": 0.0}, "angle_deg"),
-                                          ({"cohesion_earth": float("nan")}, "cohesion_earth"),
-                                          ({"gravities": ("earth",)}, "gravities")])
+@pytest.mark.parametrize(
+    ("kw", "name"),
+    [
+        ({"froude": -1.0}, "froude"),
+        ({"angle_deg": 0.0}, "angle_deg"),
+        ({"cohesion_earth": float("nan")}, "cohesion_earth"),
+        ({"gravities": ("earth",)}, "gravities"),
+    ],
+)
 def test_scaling_report_checks_arguments_before_any_work(kw, name, monkeypatch):
     monkeypatch.setattr(scaling, "symbolic_report", lambda: pytest.fail("symbolic part ran"))
     with pytest.raises(drft.ParameterError, match=f"^{name} = "):
