@@ -1,6 +1,7 @@
 """Schemas of the tables the analysis reads: plate runs / records, the sweep / map table."""
 
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -53,7 +54,7 @@ def test_a_nan_speed_is_refused_naming_its_run_not_dropped():
 
 
 def test_a_nan_speed_in_a_file_names_the_file_row_and_column(tmp_path):
-    text = open(f"{DATA}/plate_runs.csv").read().splitlines()
+    text = Path(f"{DATA}/plate_runs.csv").read_text().splitlines()
     head, rows = text[0], text[1:]
     cols = head.split(",")
     fields = rows[4].split(",")
