@@ -84,6 +84,8 @@ def test_two_requests_for_one_stage_leave_one_complete_stage(client, tmp_path):
     assert [p.name for p in root.iterdir()] == [f"settle-{first.key}"]
 
 
+# dask-jobqueue's local scheduler leaves a socket for the garbage collector: not ours.
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
 def test_jobqueue_clusters_write_the_batch_options():
     pytest.importorskip("dask_jobqueue")
     cluster = jobqueue_cluster(
