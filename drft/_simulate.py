@@ -110,8 +110,7 @@ def _exported(fn, folder: str, what: tuple):
     callbacks cannot be exported and raises here (the caller falls back to tracing).
     """
     import hashlib
-
-    import diffrax
+    from importlib.metadata import version
 
     here = os.path.dirname(__file__)
     h = hashlib.sha256(
@@ -119,7 +118,7 @@ def _exported(fn, folder: str, what: tuple):
             (
                 what,
                 jax.__version__,
-                diffrax.__version__,
+                version("diffrax"),
                 eqx.__version__,
                 os.environ.get("EQX_ON_ERROR"),
                 jax.config.jax_enable_x64,

@@ -16,15 +16,14 @@ so no element ever switches on or off and adaptive steps do not chatter.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 
-import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optimistix as optx
 
 from ._alpha import LI2013_COEFFICIENTS
 from ._errors import ParameterError, check_positive, check_range
@@ -235,23 +234,33 @@ def vector_field(y, k: Coefficients, alpha_model: str | Callable, n_gauss: int, 
     return jnp.stack([y[3], y[4], y[5], fx, fz - 1.0, 2.0 * torque, power, wet])
 
 
-class _ObservedTsit5(diffrax.Tsit5):
-    """Tsit5 whose accepted steps also update the latched observables (`drft._observe`).
+@functools.cache
+def _observed_tsit5():
+    """The solver class (made on first use: importing diffrax costs ~0.4 s, and a process
+    that loads the exported solver never needs it)."""
+    import diffrax
 
-    The state is a pair (physical state (8,), latched vector (N_OBS,)); the latched part
-    has zero derivative, and its entry in the error estimate is zero (the controller's
-    norm ignores it as well).
-    """
+    class _ObservedTsit5(diffrax.Tsit5):
+        """Tsit5 whose accepted steps also update the latched observables (`drft._observe`).
 
-    def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
-        y1, y_error, dense_info, solver_state, result = super().step(
-            terms, t0, t1, y0, args, solver_state, made_jump
-        )
-        o1 = observe_step(t0, t1, y0[0], y1[0], dense_info["k"][0], y0[1], args[1])
-        return (y1[0], o1), (y_error[0], jnp.zeros_like(o1)), dense_info, solver_state, result
+        The state is a pair (physical state (8,), latched vector (N_OBS,)); the latched part
+        has zero derivative, and its entry in the error estimate is zero (the controller's
+        norm ignores it as well).
+        """
+
+        def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
+            y1, y_error, dense_info, solver_state, result = super().step(
+                terms, t0, t1, y0, args, solver_state, made_jump
+            )
+            o1 = observe_step(t0, t1, y0[0], y1[0], dense_info["k"][0], y0[1], args[1])
+            return (y1[0], o1), (y_error[0], jnp.zeros_like(o1)), dense_info, solver_state, result
+
+    return _ObservedTsit5
 
 
 def _physical_norm(tree):
+    import optimistix as optx
+
     return optx.rms_norm(tree[0])
 
 
@@ -299,8 +308,10 @@ def make_solver(
         return y[1][DECIDED] != 0
 
     grid = jnp.linspace(0.0, settings.t_max, settings.n_save)
+    import diffrax  # lazily: see `_observed_tsit5`
+
     term = diffrax.ODETerm(field)
-    solver = _ObservedTsit5()
+    solver = _observed_tsit5()()
     controller = diffrax.PIDController(rtol=settings.rtol, atol=settings.atol, norm=_physical_norm)
     conds = (at_rest, escaped, decided) if stop_when_decided else (at_rest, escaped)
     event = diffrax.Event(conds)
@@ -410,8 +421,10 @@ def make_pool_solver(
     def field(t, y, args):
         return vector_field(y[0], args[0], alpha_model, n_gauss, h_c), jnp.zeros_like(y[1])
 
+    import diffrax  # lazily: see `_observed_tsit5`
+
     term = diffrax.ODETerm(field)
-    solver = _ObservedTsit5()
+    solver = _observed_tsit5()()
     controller = diffrax.PIDController(rtol=settings.rtol, atol=settings.atol, norm=_physical_norm)
     conds = _events(settings, stop_when_decided)
     error_order = solver.error_order(term)
