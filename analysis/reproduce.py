@@ -25,6 +25,7 @@ import dem_reference as dem
 import drft
 
 from ._io import check_output_path, save_figure, write_csv, write_json, write_text
+from .dem_maps import CELL_UNITS, cell_fractions, dem_separation_fits, fraction_maps
 from .tables import SWEEP_UNITS, run_sweep
 
 __all__ = [
@@ -105,6 +106,9 @@ class Study:
         reference (`load_reference`). dem, drft: the disagreement-case runs (DEM, DRFT
         counterparts; empty without DEM impacts). dem_map, drft_map, agreement,
         map_critical: the DEM maps against DRFT on their grid (empty without maps).
+        dem_cells, dem_line_fits: the paper's map protocol on the DEM maps (outcome fractions
+        per cell over its impact locations, `analysis.dem_maps`) and the separation lines
+        fitted to their majority outcomes.
         plate_fits: {label: `fit_plate` result}. alpha_lambda: the paper's table against
         ours. tensile: DEM tensile tests. calibration: per-gravity and joint fits (empty
         when quick or without DEM impacts). wall_s: compute time [s].
@@ -129,6 +133,8 @@ class Study:
     alpha_lambda: pd.DataFrame
     tensile: pd.DataFrame
     calibration: pd.DataFrame = field(default_factory=pd.DataFrame)
+    dem_cells: pd.DataFrame = field(default_factory=pd.DataFrame)
+    dem_line_fits: pd.DataFrame = field(default_factory=pd.DataFrame)
     wall_s: float = 0.0
 
 
@@ -177,9 +183,11 @@ def compute_study(
             cal = _calibrate(d, ref["impact_trajectories"], log)
 
     dmap = compare.dem_map_frame(ref)
-    mmap = agree = mcrit = pd.DataFrame()
+    mmap = agree = mcrit = cells = line_fits = pd.DataFrame()
     if len(dmap):
         log(f"DEM maps against DRFT ({len(dmap)} DEM impacts)")
+        cells = cell_fractions(dmap)
+        line_fits = dem_separation_fits(cells)
         mmap = compare.drft_map_like(dmap)
         agree = compare.map_agreement(dmap, mmap)
         mcrit = critical_angles(_bond_text(dmap, "bond_c"), by=("gravity", "bond_c"), per_speed=True).merge(
@@ -254,6 +262,8 @@ def compute_study(
         alpha_lambda=paper.merge(ours, on=["gravity", "gamma_s"], how="left"),
         tensile=tt,
         calibration=cal,
+        dem_cells=cells,
+        dem_line_fits=line_fits,
         wall_s=time.time() - t0,
     )
 
@@ -773,10 +783,25 @@ def _map_section(study: Study, out: Path, fmt: str) -> list[str]:
         .reset_index()
     )
     missing = study.ref.get("map_provenance", {}).get("missing", [])
+    cells = study.dem_cells
+    write_csv(out / "map_cells.csv", cells, CELL_UNITS)
+    write_csv(
+        out / "dem_separation_fits.csv", study.dem_line_fits, {"A": "rad^2", "B": "rad^2", "rms": "rad^2"}
+    )
+    save_figure(fraction_maps(cells), out / f"dem_fraction_maps.{fmt}", dpi=130)
+    usual = int(cells["n"].mode().iloc[0]) if len(cells) else 0
     md += [
-        "Paper: behaviour maps from DRFT only, with a critical angle of about 50 deg on Earth and the Moon; "
-        "it never maps the DEM. This project's "
-        f"DEM maps (`drft dem map`; the beds above, {len(dmap)} impacts) next to DRFT on "
+        "Paper: the behaviour maps (Fig. behavemap: 3 gravities x 4 gamma_s, 13 Froude numbers x 11 angles, "
+        '"an average of the behavior of the impactor from three different initial locations", packing 0.81) '
+        "are DEM maps, and its separation lines are fitted to them; critical angle about 50 deg on Earth and "
+        f"the Moon. Here the same protocol on this project's DEM maps: {len(cells)} cells of {usual} impact "
+        f"locations each, shaded by outcome fraction in the paper's colours (`dem_fraction_maps.{fmt}`, "
+        "`map_cells.csv`), and the separation lines fitted to the cells' majority outcomes "
+        "(`dem_separation_fits.csv`):",
+        "",
+        _md_table(study.dem_line_fits),
+        "",
+        f"The DEM maps (`drft dem map`; the beds above, {len(dmap)} impacts) next to DRFT on "
         f"the same grid (`dem_vs_drft_maps.{fmt}`, tables `dem_map.csv`, `drft_map_on_dem_grid.csv`). "
         "DEM and DRFT share the traction Bond number `bond_c` (not gamma_s, which DRFT reads off the fit). "
         "Outcome counts:",

@@ -690,7 +690,12 @@ def machine_record(command: str) -> dict:
 
 
 def swap_folder(tmp: Path, out: Path) -> None:
-    """Put the finished folder `tmp` in place of `out`, which is never left half written."""
+    """Put the finished folder `tmp` in place of `out`, which is never left half written.
+
+    `tmp` (made by `mkdtemp`, mode 0700) gets the mode a plain `mkdir` would give it."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o777 & ~umask)
     old = out.parent / f".{out.name}.old{os.getpid()}"
     if out.exists():
         out.rename(old)
