@@ -117,9 +117,9 @@ class MapPlan:
         return self.reference.gamma_s(gravity, self.bennu_gamma_s)
 
 
-#: The bundled maps, cohesionless, every cell at the paper's three impact locations: Earth
-#: on a 4 x 6 sub-grid of the paper's speeds and angles, the Moon on 4 x 3 (108 impacts,
-#: about 50 minutes of 2 cores; a Moon impact costs 4 to 8 Earth ones);
+#: The bundled maps, cohesionless, every cell at the paper's three impact locations, Earth
+#: and Moon on a 4 x 6 sub-grid of the paper's speeds and angles (144 impacts, about 70
+#: minutes of 2 cores; a Moon impact costs 4 to 8 Earth ones);
 #: `plan_map(PAPER_MAP_PLANS)` gives the cost of the full maps.
 MAP_PLANS: tuple[MapPlan, ...] = (
     MapPlan(
@@ -133,7 +133,7 @@ MAP_PLANS: tuple[MapPlan, ...] = (
         gravities=("moon",),
         gamma_s=0.0,
         speeds_earth=(1.0, 2.5, 4.5, 6.5),
-        angles_deg=(20.0, 40.0, 60.0),
+        angles_deg=(20.0, 30.0, 40.0, 50.0, 60.0, 70.0),
         locations=(0.3, 0.55, 0.8),
     ),
 )

@@ -372,5 +372,5 @@ def test_dem_map_plan_prints_the_cost_and_computes_nothing(tmp_path, capsys):
     cache = tmp_path / "cache"
     assert main(["dem", "map", "--plan", "--cache", str(cache)]) == 0
     out = capsys.readouterr().out
-    assert "total: 108 impacts, 0 cached" in out and "core-hours" in out
+    assert "total: 144 impacts, 0 cached" in out and "core-hours" in out
     assert not cache.exists() or not any(cache.iterdir())
