@@ -121,7 +121,7 @@ def fraction_maps(cells: pd.DataFrame, ax=None):
         fig, ax = plt.subplots(
             len(gravities),
             len(gammas),
-            figsize=(3.2 * len(gammas), 2.6 * len(gravities)),
+            figsize=(max(5.0, 3.2 * len(gammas)), 2.6 * len(gravities) + 0.8),
             squeeze=False,
             constrained_layout=True,
         )
@@ -133,19 +133,20 @@ def fraction_maps(cells: pd.DataFrame, ax=None):
         for j, gs in enumerate(gammas):
             a = ax[i, j]
             sub = cells[(cells["gravity"] == grav) & (cells["gamma_s"] == gs)]
-            fr, th = np.sort(sub["froude"].unique()), np.sort(sub["angle_deg"].unique())
-            dfr = np.min(np.diff(fr)) if len(fr) > 1 else 1.0
-            dth = np.min(np.diff(th)) if len(th) > 1 else 5.0
+            fr_edges = _edges(np.sort(sub["froude"].unique()))
+            th_edges = _edges(np.sort(sub["angle_deg"].unique()))
+            fr_vals, th_vals = np.sort(sub["froude"].unique()), np.sort(sub["angle_deg"].unique())
+            # Cells meet half-way between grid values (the grid need not be uniform), so no
+            # white gap between them can be read as a ricochet.
+            a.set_facecolor("0.85")
             for (_, r), colour in zip(sub.iterrows(), cell_colours(sub), strict=True):
+                i_f, i_t = (
+                    int(np.searchsorted(fr_vals, r["froude"])),
+                    int(np.searchsorted(th_vals, r["angle_deg"])),
+                )
+                x0, x1, y0, y1 = fr_edges[i_f], fr_edges[i_f + 1], th_edges[i_t], th_edges[i_t + 1]
                 a.add_patch(
-                    Rectangle(
-                        (r["froude"] - dfr / 2, r["angle_deg"] - dth / 2),
-                        dfr,
-                        dth,
-                        facecolor=colour,
-                        edgecolor="0.75",
-                        linewidth=0.3,
-                    )
+                    Rectangle((x0, y0), x1 - x0, y1 - y0, facecolor=colour, edgecolor="0.75", linewidth=0.3)
                 )
                 if r["n"] != usual:
                     a.text(
@@ -157,9 +158,8 @@ def fraction_maps(cells: pd.DataFrame, ax=None):
                         fontsize=5,
                         color="0.5",
                     )
-            if len(fr):
-                a.set_xlim(fr[0] - dfr / 2, fr[-1] + dfr / 2)
-                a.set_ylim(th[0] - dth / 2, th[-1] + dth / 2)
+            a.set_xlim(fr_edges[0], fr_edges[-1])
+            a.set_ylim(th_edges[0], th_edges[-1])
             a.set_title(f"{grav}, gamma_s = {gs:g} J/m^2", fontsize=8)
             if i == len(gravities) - 1:
                 a.set_xlabel("Fr = v / sqrt(g a)")
@@ -168,9 +168,17 @@ def fraction_maps(cells: pd.DataFrame, ax=None):
     handles = [Patch(facecolor=OUTCOME_COLOURS[o], edgecolor="0.5", label=o) for o in OUTCOMES]
     fig.legend(handles=handles, loc="outside lower center", ncol=len(OUTCOMES), fontsize=7)
     fig.suptitle(
-        f"DEM behaviour maps, shaded by outcome fraction over {usual} impact location(s) per cell", fontsize=9
+        f"DEM behaviour maps: outcome fractions over {usual} impact location(s) per cell", fontsize=8
     )
     return fig
+
+
+def _edges(values: np.ndarray) -> np.ndarray:
+    """Cell edges half-way between sorted grid values (one value: +-0.5 around it)."""
+    if len(values) == 1:
+        return np.array([values[0] - 0.5, values[0] + 0.5])
+    mid = 0.5 * (values[1:] + values[:-1])
+    return np.concatenate([[values[0] - (mid[0] - values[0])], mid, [values[-1] + (values[-1] - mid[-1])]])
 
 
 def dem_separation_fits(cells: pd.DataFrame, *, fit_cg: bool = False) -> pd.DataFrame:
