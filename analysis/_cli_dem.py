@@ -49,10 +49,11 @@ def _compute_options(p: argparse.ArgumentParser, what: str, default_out: str) ->
     g = p.add_argument_group("where the stages run")
     g.add_argument(
         "--scheduler",
-        default=SCHEDULERS[0],
+        default="local",
         metavar="{" + ",".join(SCHEDULERS) + ",tcp://HOST:PORT}",
-        help="serial: one stage at a time in this process (default); local: a Dask cluster on this "
-        "machine; slurm, pbs: Dask on batch jobs; tcp://HOST:PORT: a running Dask scheduler",
+        help="local: a Dask cluster on this machine, cores // ranks workers (default); serial: one stage at "
+        "a time in this process, no Dask; slurm, pbs: Dask on batch jobs; tcp://HOST:PORT: a running Dask "
+        "scheduler",
     )
     g.add_argument("--workers", type=int, default=None, help="local Dask workers (default cores // ranks)")
     g.add_argument("--queue", default=None, help="batch queue or partition (slurm, pbs)")
@@ -95,6 +96,34 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="the paper's full maps (3 gravities x 4 gamma_s x 13 speeds x 11 angles x 3 locations) "
         "instead of the bundled sub-grid",
+    )
+    mp.add_argument(
+        "--speeds",
+        nargs="+",
+        type=float,
+        default=None,
+        help="Earth impact speeds [m/s], Froude-scaled elsewhere (a custom grid; default the paper's 13)",
+    )
+    mp.add_argument(
+        "--angles",
+        nargs="+",
+        type=float,
+        default=None,
+        help="impact angles [deg] (a custom grid; default the paper's 11)",
+    )
+    mp.add_argument(
+        "--gamma-s",
+        nargs="+",
+        type=float,
+        default=None,
+        help="gamma_s [J/m^2], the same at every gravity (a custom grid; default the paper's four)",
+    )
+    mp.add_argument(
+        "--locations",
+        nargs="+",
+        type=float,
+        default=None,
+        help="impact locations per cell, fractions of the bed width (a custom grid; default 0.3 0.55 0.8)",
     )
     mp.add_argument(
         "--plan",
@@ -265,16 +294,37 @@ def _reference(args, only: tuple[str, ...] | None = None) -> int:
     return 0
 
 
+def drft_gamma_s() -> tuple[float, ...]:
+    from drft import PAPER_GAMMA_S
+
+    return PAPER_GAMMA_S
+
+
 def _map(args) -> int:
     import dem_reference as dem
 
     _check_scheduler(args)
     ref_plan = _plan(args.ranks)
+    grid = {
+        k: tuple(v)
+        for k, v in (
+            ("speeds_earth", args.speeds),
+            ("angles_deg", args.angles),
+            ("locations", args.locations),
+        )
+        if v
+    }
+    if grid or args.gamma_s:
+        # A custom grid: the paper's protocol (MapPlan's defaults) with what was given.
+        gammas = args.gamma_s or drft_gamma_s()
+        base = [dem.MapPlan(gamma_s=gs, **grid) for gs in gammas]
+    else:
+        base = dem.PAPER_MAP_PLANS if args.paper else dem.MAP_PLANS
     plans = [
         dataclasses.replace(
             p, reference=ref_plan, **({"gravities": tuple(args.gravity)} if args.gravity else {})
         )
-        for p in (dem.PAPER_MAP_PLANS if args.paper else dem.MAP_PLANS)
+        for p in base
     ]
     if args.plan:
         table = dem.plan_map(plans, root=args.cache)
@@ -385,5 +435,9 @@ FLAGS = {
         "cores/memory/walltime": "--cores/--memory/--walltime",
         "data_dir": "--data",
         "ranks": "--ranks",
+        "gamma_s": "--gamma-s",
+        "locations": "--locations",
+        "speeds_earth": "--speeds",
+        "angles_deg": "--angles",
     }
 }

@@ -76,12 +76,12 @@ class MapPlan:
     """
 
     reference: ReferencePlan = REFERENCE_PLAN
-    gravities: tuple[str, ...] = ("earth", "moon")
+    gravities: tuple[str, ...] = ("earth", "moon", "bennu")
     bennu_gamma_s: float = 0.0
-    speeds_earth: tuple[float, ...] = (1.0, 2.0, 3.0, 4.5, 6.0)
-    angles_deg: tuple[float, ...] = (20.0, 30.0, 40.0, 50.0, 60.0, 70.0)
+    speeds_earth: tuple[float, ...] = PAPER_SPEEDS
+    angles_deg: tuple[float, ...] = PAPER_ANGLES
     gamma_s: float | None = None
-    locations: tuple[float, ...] = (0.3,)
+    locations: tuple[float, ...] = (0.3, 0.55, 0.8)
     t_max: float | None = None
     keep_every: int = 2
 

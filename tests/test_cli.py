@@ -190,8 +190,13 @@ def test_reproduce_quick_end_to_end(tmp_path, capsys):
     ):
         assert heading in report
     assert "**0**" in report  # the symbolic residual
-    for name in ("trajectory_contours", "behaviour_maps", "sigma_gamma", "plate_fits", "dem_vs_drft"):
+    for name in ("trajectory_contours", "behaviour_maps", "sigma_gamma", "dem_vs_drft", "dem_fraction_maps"):
         assert (out / f"{name}.png").exists()
+    # The plate figure exists only where the bundle holds plate-drag runs.
+    import dem_reference as dem
+
+    has_plates = len(dem.load_reference(dem.DATA_DIR)["plate_runs"]) > 0
+    assert (out / "plate_fits.png").exists() == has_plates
     crit = pd.read_csv(out / "critical_angles.csv")
     assert set(crit["gravity"]) == {"earth", "bennu"}
     outcomes = pd.read_csv(out / "dem_vs_drft_outcomes.csv")
@@ -201,7 +206,10 @@ def test_reproduce_quick_end_to_end(tmp_path, capsys):
 
     dmap = pd.read_csv(out / "dem_map.csv")
     assert len(dmap) == len(dem.load_reference(dem.DATA_DIR)["map_runs"]) > 0
-    assert len(pd.read_csv(out / "drft_map_on_dem_grid.csv")) >= len(dmap)  # the full grid of each DEM map
+    cells = dmap.drop_duplicates(["gravity", "speed", "angle_deg", "gamma_s"])
+    # DRFT covers every cell of each DEM map once (DEM cells hold several impact locations).
+    assert len(pd.read_csv(out / "drft_map_on_dem_grid.csv")) >= len(cells)
+    assert len(pd.read_csv(out / "map_cells.csv")) == len(cells)
     agree = pd.read_csv(out / "map_agreement.csv")
     collapse = agree[agree["comparison"] == "collapse DRFT"]
     assert len(collapse) > 0 and (collapse["agreement"] == 1.0).all()
@@ -374,3 +382,14 @@ def test_dem_map_plan_prints_the_cost_and_computes_nothing(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "total: 144 impacts, 0 cached" in out and "core-hours" in out
     assert not cache.exists() or not any(cache.iterdir())
+
+
+def test_dem_map_any_grid_plan_and_flag_names(tmp_path, capsys):
+    from analysis.cli import main
+
+    argv = ["dem", "map", "--plan", "--cache", str(tmp_path / "c"), "--gravity", "earth", "moon"]
+    assert main([*argv, "--speeds", "1", "2", "--angles", "30", "--gamma-s", "0", "1", "--locations", "0.4"]) == 0
+    assert "total: 8 impacts, 0 cached" in capsys.readouterr().out  # 2 gravities x 2 gamma_s x 2 speeds
+    assert main([*argv, "--gamma-s", "-1"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--gamma-s = -1.0 is invalid" in err

@@ -222,7 +222,7 @@ def test_map_from_csv_refused(content, needles, tmp_path, capsys, no_compute):
             "--walltime = None",
         ),
         (
-            ["dem", "reference", "--workers", "2"],
+            ["dem", "reference", "--scheduler", "serial", "--workers", "2"],
             "--workers = 2 is invalid; accepted: only with --scheduler local",
         ),
         (["dem", "control", "--scheduler", "local", "--workers", "0"], "--workers = 0"),
@@ -363,9 +363,23 @@ def test_dem_scheduler_builds_passes_and_closes_a_client(sub, tmp_path, capsys, 
         assert seen["only"] == ("control",)
     if sub == "map":
         assert seen["export"]["replace"] is True
-    # serial (the default): no client at all
+    # serial: no client at all
     made.clear()
-    assert main(["dem", sub, "--cache", str(tmp_path / "c"), "--out", str(tmp_path / "o")]) == 0
+    assert (
+        main(
+            [
+                "dem",
+                sub,
+                "--scheduler",
+                "serial",
+                "--cache",
+                str(tmp_path / "c"),
+                "--out",
+                str(tmp_path / "o"),
+            ]
+        )
+        == 0
+    )
     assert made == [] and seen["client"] is None
     capsys.readouterr()
 
