@@ -388,7 +388,10 @@ def test_dem_map_any_grid_plan_and_flag_names(tmp_path, capsys):
     from analysis.cli import main
 
     argv = ["dem", "map", "--plan", "--cache", str(tmp_path / "c"), "--gravity", "earth", "moon"]
-    assert main([*argv, "--speeds", "1", "2", "--angles", "30", "--gamma-s", "0", "1", "--locations", "0.4"]) == 0
+    assert (
+        main([*argv, "--speeds", "1", "2", "--angles", "30", "--gamma-s", "0", "1", "--locations", "0.4"])
+        == 0
+    )
     assert "total: 8 impacts, 0 cached" in capsys.readouterr().out  # 2 gravities x 2 gamma_s x 2 speeds
     assert main([*argv, "--gamma-s", "-1"]) == 2
     err = capsys.readouterr().err
