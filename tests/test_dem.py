@@ -298,6 +298,7 @@ def _tiny_map_plan(bed, num, **kw):
         gravities=("earth",),
         speeds_earth=(1.5,),
         angles_deg=(30.0, 60.0),
+        locations=(0.3,),
         t_max=0.6,
         keep_every=1,
         **kw,

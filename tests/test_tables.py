@@ -13,7 +13,8 @@ from analysis._io import read_table, write_csv
 from analysis.fitting import PLATE_RECORDS, PLATE_RUNS, fit_plate
 from analysis.tables import SWEEP_SCHEMA, SWEEP_UNITS
 
-DATA = drft.__file__.rsplit("/", 2)[0] + "/dem_reference/data"
+# Plate-drag tables of the earlier bundled reference, kept as test data (tests/data/README.md).
+DATA = str(Path(__file__).resolve().parent / "data")
 
 
 def _bundled():
