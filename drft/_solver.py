@@ -343,12 +343,15 @@ def make_solver(
         rest, esc = mask[0], mask[1]
         dec = mask[2] if stop_when_decided else False
         failed = sol.result == diffrax.RESULTS.max_steps_reached
+        # Any other unsuccessful end (a singular or broken-down step, say) is a failed solve,
+        # never an outcome.
+        broken_solve = ~diffrax.is_okay(sol.result) & ~failed
         if dense or not samples:
             t_end, (y_end, obs) = sol.ts[-1], (sol.ys[0][-1], sol.ys[1][-1])
         else:
             (ts, ys), (t_fin, (y_fin, o_fin)) = (sol.ts[0], sol.ys[0]), (sol.ts[1], sol.ys[1])
             t_end, y_end, obs = t_fin[-1], y_fin[-1], o_fin[-1]
-        broken = ~jnp.all(jnp.isfinite(y_end))
+        broken = ~jnp.all(jnp.isfinite(y_end)) | broken_solve
         status = jnp.where(
             broken, 5, jnp.where(failed, 3, jnp.where(rest, 0, jnp.where(esc, 1, jnp.where(dec, 4, 2))))
         )
