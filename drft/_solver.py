@@ -296,25 +296,13 @@ def make_solver(
     def field(t, y, args):
         return vector_field(y[0], args[0], alpha_model, n_gauss, h_c), jnp.zeros_like(y[1])
 
-    def at_rest(t, y, args, **_):
-        p = y[0]
-        return (p[3] ** 2 + p[4] ** 2 < settings.rest_speed**2) & (p[1] < 1.0)
-
-    def escaped(t, y, args, **_):
-        p = y[0]
-        return (p[1] - 1.0 > settings.escape_height) & (p[4] > 0) & (y[1][DECIDED] != 0)
-
-    def decided(t, y, args, **_):
-        return y[1][DECIDED] != 0
-
     grid = jnp.linspace(0.0, settings.t_max, settings.n_save)
     import diffrax  # lazily: see `_observed_tsit5`
 
     term = diffrax.ODETerm(field)
     solver = _observed_tsit5()()
     controller = diffrax.PIDController(rtol=settings.rtol, atol=settings.atol, norm=_physical_norm)
-    conds = (at_rest, escaped, decided) if stop_when_decided else (at_rest, escaped)
-    event = diffrax.Event(conds)
+    event = diffrax.Event(_events(settings, stop_when_decided))
     if dense:
         saveat = diffrax.SaveAt(t1=True, dense=True)
     elif not samples:
