@@ -16,3 +16,32 @@ def pytest_collection_modifyitems(config, items):
 def _x64():
     assert jax.config.jax_enable_x64
     yield
+
+
+@pytest.fixture
+def plate_tables(tmp_path):
+    """A factory writing two synthetic plate-drag runs (alpha 2e5 N/m^3 at 14.5 mm, lambda 0.9
+    with rho_c 2000) as `runs.csv`, `recs.csv` in `tmp_path`; returns their paths."""
+    import numpy as np
+    import pandas as pd
+
+    def make():
+        runs = pd.DataFrame({"run_id": ["a", "b"], "speed": [0.01, 1.0], "height": [0.025, 0.025]})
+        recs = pd.concat(
+            [
+                pd.DataFrame(
+                    {
+                        "run_id": rid,
+                        "depth_centroid": 0.0145,
+                        "fx": -(2e5 * 0.0145 + 0.9 * 2000 * v**2) * 0.025 * np.ones(50),
+                        "fz": 1e3 * np.ones(50),
+                    }
+                )
+                for rid, v in (("a", 0.01), ("b", 1.0))
+            ]
+        )
+        runs.to_csv(tmp_path / "runs.csv", index=False)
+        recs.to_csv(tmp_path / "recs.csv", index=False)
+        return tmp_path / "runs.csv", tmp_path / "recs.csv"
+
+    return make

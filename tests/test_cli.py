@@ -216,23 +216,8 @@ def test_reproduce_quick_end_to_end(tmp_path, capsys):
     assert (out / "dem_vs_drft_maps.png").exists()
 
 
-def test_fit_plate_cli(tmp_path, capsys):
-    runs = pd.DataFrame({"run_id": ["a", "b"], "speed": [0.01, 1.0], "height": [0.025, 0.025]})
-    recs = pd.concat(
-        [
-            pd.DataFrame(
-                {
-                    "run_id": rid,
-                    "depth_centroid": 0.0145,
-                    "fx": -(2e5 * 0.0145 + 0.9 * 2000 * v**2) * 0.025 * np.ones(50),
-                    "fz": 1e3 * np.ones(50),
-                }
-            )
-            for rid, v in (("a", 0.01), ("b", 1.0))
-        ]
-    )
-    runs.to_csv(tmp_path / "runs.csv", index=False)
-    recs.to_csv(tmp_path / "recs.csv", index=False)
+def test_fit_plate_cli(tmp_path, capsys, plate_tables):
+    plate_tables()
     assert (
         main(
             [

@@ -95,26 +95,6 @@ def test_dem_paths_refused(sub, tmp_path, capsys, monkeypatch):
 # ----------------------------------------------------------------------------- input tables
 
 
-def _plate_tables(tmp_path):
-    runs = pd.DataFrame({"run_id": ["a", "b"], "speed": [0.01, 1.0], "height": [0.025, 0.025]})
-    recs = pd.concat(
-        [
-            pd.DataFrame(
-                {
-                    "run_id": rid,
-                    "depth_centroid": 0.0145,
-                    "fx": -(2e5 * 0.0145 + 0.9 * 2000 * v**2) * 0.025 * np.ones(50),
-                    "fz": 1e3 * np.ones(50),
-                }
-            )
-            for rid, v in (("a", 0.01), ("b", 1.0))
-        ]
-    )
-    runs.to_csv(tmp_path / "runs.csv", index=False)
-    recs.to_csv(tmp_path / "recs.csv", index=False)
-    return tmp_path / "runs.csv", tmp_path / "recs.csv"
-
-
 @pytest.mark.parametrize(
     "content, needles",
     [
@@ -127,8 +107,8 @@ def _plate_tables(tmp_path):
         (None, ("RUNS", "folder")),
     ],
 )
-def test_fit_plate_refuses_bad_runs(content, needles, tmp_path, capsys):
-    runs, recs = _plate_tables(tmp_path)
+def test_fit_plate_refuses_bad_runs(content, needles, tmp_path, capsys, plate_tables):
+    runs, recs = plate_tables()
     if content is None:
         runs = tmp_path / "adir"
         runs.mkdir()
@@ -139,17 +119,17 @@ def test_fit_plate_refuses_bad_runs(content, needles, tmp_path, capsys):
     refused(["fit", "plate", runs, recs], capsys, *needles)
 
 
-def test_fit_plate_refuses_bad_records_and_rho_c(tmp_path, capsys):
-    runs, recs = _plate_tables(tmp_path)
+def test_fit_plate_refuses_bad_records_and_rho_c(tmp_path, capsys, plate_tables):
+    runs, recs = plate_tables()
     text = recs.read_text().splitlines()
     recs.write_text("\n".join(text[:1] + [text[1].replace("0.0145", "nan", 1)] + text[2:]) + "\n")
     refused(["fit", "plate", runs, recs], capsys, "RECORDS", "row 1", "'depth_centroid'")
-    runs, recs = _plate_tables(tmp_path)
+    runs, recs = plate_tables()
     refused(["fit", "plate", runs, recs, "--rho-c", "-1"], capsys, "--rho-c = -1.0")
 
 
-def test_fit_plate_json_is_strict(tmp_path, capsys):
-    runs, recs = _plate_tables(tmp_path)
+def test_fit_plate_json_is_strict(tmp_path, capsys, plate_tables):
+    runs, recs = plate_tables()
     pd.DataFrame({"run_id": ["a"], "speed": [0.01], "height": [0.025]}).to_csv(runs, index=False)
     assert main(["fit", "plate", str(runs), str(recs), "--json"]) == 0  # one speed: lambda is NaN
     f = strict_json(capsys.readouterr().out)
