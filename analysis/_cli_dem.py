@@ -294,12 +294,6 @@ def _reference(args, only: tuple[str, ...] | None = None) -> int:
     return 0
 
 
-def drft_gamma_s() -> tuple[float, ...]:
-    from drft import PAPER_GAMMA_S
-
-    return PAPER_GAMMA_S
-
-
 def _map(args) -> int:
     import dem_reference as dem
 
@@ -316,7 +310,9 @@ def _map(args) -> int:
     }
     if grid or args.gamma_s:
         # A custom grid: the paper's protocol (MapPlan's defaults) with what was given.
-        gammas = args.gamma_s or drft_gamma_s()
+        from drft import PAPER_GAMMA_S
+
+        gammas = args.gamma_s or PAPER_GAMMA_S
         base = [dem.MapPlan(gamma_s=gs, **grid) for gs in gammas]
     else:
         base = dem.PAPER_MAP_PLANS if args.paper else dem.MAP_PLANS
