@@ -23,15 +23,18 @@ __all__ = ["add_commands", "HANDLERS", "FLAGS"]
 _TCP = re.compile(r"^tcp://[^\s:/]+:\d{1,5}$")
 
 
-def _compute_options(p: argparse.ArgumentParser, what: str, default_out: str) -> None:
+def _compute_options(
+    p: argparse.ArgumentParser, what: str, default_out: str, ranks: int | None = None
+) -> None:
     import dem_reference as dem
     from dem_reference._graph import SCHEDULERS
 
+    ranks = dem.REFERENCE_PLAN.numerics.ranks if ranks is None else ranks
     p.add_argument(
         "--ranks",
         type=int,
-        default=dem.REFERENCE_PLAN.numerics.ranks,
-        help=f"MPI ranks of each LAMMPS run (default {dem.REFERENCE_PLAN.numerics.ranks})",
+        default=ranks,
+        help=f"MPI ranks of each LAMMPS run (default {ranks})",
     )
     p.add_argument(
         "--cache",
@@ -140,6 +143,21 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         "the reference tables, control_divergence.csv included.",
     )
     _compute_options(c, "stages", "the bundled data folder")
+    a = dsub.add_parser(
+        "arms",
+        help="why the DEM does not collapse: the arms experiment (resumable; hours)",
+        description="Compute the arms experiment (one-factor-at-a-time arms A0-A4 and A12, each an "
+        "ensemble of release points at Earth and another gravity from the same bed; "
+        "dem_reference.ARM_PLAN) and export it to the bundled arms folder.",
+    )
+    a.add_argument(
+        "--only",
+        nargs="+",
+        default=None,
+        metavar="PREFIX",
+        help="just the tasks whose label starts with one of these, e.g. 'arm earth' 'arm A0 moon'",
+    )
+    _compute_options(a, "arm impacts", "the bundled arms folder", ranks=1)
     s = dsub.add_parser("summary", help="list the bundled runs", description="List the bundled DEM runs.")
     s.add_argument("--data", type=Path, default=None, help="reference folder (default: the bundled one)")
     s.add_argument(
@@ -413,7 +431,29 @@ def _summary(args) -> int:
     return 0
 
 
+def _arms(args) -> int:
+    import dem_reference as dem
+
+    _check_scheduler(args)
+    out, cache = _check_paths(args)
+    plan = dataclasses.replace(
+        dem.ARM_PLAN, numerics=dataclasses.replace(dem.ARM_PLAN.numerics, ranks=args.ranks)
+    )
+    only = tuple(args.only) if args.only else None
+    failures = []
+    if not args.export_only:
+        with _client(args) as client:
+            failures = dem.run_arms(plan, root=cache, client=client, only=only, log=_log)
+    prov = dem.export_arms(plan, root=cache, out=out or dem.ARMS_DIR, command=_command(args))
+    print(f"exported {prov['impacts']} arm impacts to {out or dem.ARMS_DIR}; {len(prov['missing'])} missing")
+    if failures:
+        raise FailedComputation(f"{len(failures)} stages failed: " + "; ".join(failures))
+    return 0
+
+
 def _dem(args) -> int:
+    if args.dem_command == "arms":
+        return _arms(args)
     if args.dem_command == "reference":
         return _reference(args)
     if args.dem_command == "control":

@@ -5,6 +5,7 @@ impact, plate drag, tensile test) is a checkpoint in a cache outside the work tr
 bundled tables live in `dem_reference/data/`; `drft dem reference` regenerates them.
 """
 
+from ._arms import ARM_PLAN, ARMS, ARMS_DIR, Arm, ArmPlan, arm_tasks, export_arms, run_arms
 from ._engine import DemError, lammps_version, load_lammps, run_deck
 from ._graph import StageCall, make_client, run_dask, run_serial
 from ._maps import (
@@ -37,6 +38,8 @@ from ._pipeline import (
     cache_root,
     change_gravity,
     local_surface,
+    ramp_gravity,
+    relax_bed,
     run_impact,
     run_plate,
     run_tensile,
@@ -49,6 +52,14 @@ from ._reference import DATA_DIR, REFERENCE_PLAN, ReferencePlan, export_referenc
 from ._summary import SURFACE_CONTACT_HEIGHT, impact_outcome, load_reference, reference_summary
 
 __all__ = [
+    "ARM_PLAN",
+    "ARMS",
+    "ARMS_DIR",
+    "Arm",
+    "ArmPlan",
+    "arm_tasks",
+    "export_arms",
+    "run_arms",
     "BedSpec",
     "DATA_DIR",
     "DemError",
@@ -87,6 +98,8 @@ __all__ = [
     "load_lammps",
     "local_surface",
     "run_deck",
+    "ramp_gravity",
+    "relax_bed",
     "run_impact",
     "run_plate",
     "run_map",

@@ -136,15 +136,17 @@ def run_dask(
     where = stable_hash({"root": str(root.resolve())})[:8]
     futures: dict[str, Any] = {}
 
-    def submit(call: StageCall):
+    def submit(call: StageCall, priority: int):
         if call.node_id not in futures:
-            parent = submit(call.parent) if call.parent is not None else None
+            parent = submit(call.parent, priority) if call.parent is not None else None
             futures[call.node_id] = client.submit(
-                execute, call, parent, root, key=f"{call.node_id}-{where}", pure=False
+                execute, call, parent, root, key=f"{call.node_id}-{where}", pure=False, priority=priority
             )
         return futures[call.node_id]
 
-    wanted = {label: submit(call) for label, call in calls}
+    # The plan's order is its priority (partial results are most useful in that order);
+    # Dask alone would start whatever is ready, a costly late stage as soon as any other.
+    wanted = {label: submit(call, len(calls) - k) for k, (label, call) in enumerate(calls)}
     labels = {f.key: label for label, f in wanted.items()}
     stages: dict[str, Stage] = {}
     failures: list[str] = []

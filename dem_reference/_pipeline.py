@@ -47,6 +47,8 @@ __all__ = [
     "settle_bed",
     "change_gravity",
     "add_cohesion",
+    "relax_bed",
+    "ramp_gravity",
     "run_impact",
     "run_plate",
     "run_tensile",
@@ -658,6 +660,170 @@ def similar_material(material, g_ref: float, g: float):
     )
 
 
+def relax_bed(
+    parent: Stage,
+    bed: BedSpec,
+    numerics: Numerics,
+    *,
+    root: Path | None = None,
+    progress: Progress | None = None,
+) -> Stage:
+    """The parent bed re-equilibrated under `bed`'s material and out-of-plane length.
+
+    Positions, groups and contact history are the parent's (restart); the masses become
+    rho pi r^2 L of `bed`, the contact law `bed.material` (gamma_s and g are the parent's).
+    A bed mapped to another gravity with a stiffer contact law than exact similarity gives
+    (an arm that keeps E at the paper's value) holds overlaps of the softer law, so it
+    first relaxes to rest under the protocol (damped rounds and the undamped hold of
+    `_relax_to_rest`). The packing and the grain arrangement stay those of the parent: the
+    arms compare the same initial beds.
+    """
+    g = parent.g
+    gamma_s = parent.gamma_s
+    pr = bed.protocol
+    dt = time_step(bed, numerics, math.sqrt(g * bed.r_mean), gamma_s, g)
+    rest_lines, rest_steps = _relax_to_rest(
+        bed, g, dt, "mobile", D.steps(pr.relax_max * bed.grain_time(g), dt)
+    )
+
+    def build(path: Path) -> tuple[str, int]:
+        deck = "\n".join(
+            [
+                "# drft DEM stage: bed relaxed under another contact law",
+                _from_restart(parent, bed, numerics, gamma_s, multi=False),
+                f"set type 1 density/disc {D.fmt(bed.areal_density)}",
+                f"fix grav mobile gravity {D.fmt(g)} vector 0 -1 0",
+                _damping_fix(bed, "mobile", g),
+                "fix nve mobile nve/sphere disc",
+                "fix twod all enforce2d",
+                f"timestep {D.fmt(dt)}",
+                D.kinetic_energy_vars("mobile"),
+                D.thermo(2000),
+                rest_lines,
+            ]
+        )
+        return deck, rest_steps
+
+    def finish(path: Path) -> dict:
+        return {**_bed_results(path, bed, g), "dt": dt}
+
+    record = {**_bed_record(bed, numerics), "parent": parent.key, "g": g, "gamma_s": gamma_s, "relaxed": True}
+    return _stage("relax", record, build, finish, numerics, root, progress)
+
+
+def ramp_gravity(
+    parent: Stage,
+    bed: BedSpec,
+    numerics: Numerics,
+    *,
+    segments: tuple[tuple[float, float], ...],
+    relax_s: float,
+    scale_material: bool,
+    chunks: int = 20,
+    root: Path | None = None,
+    progress: Progress | None = None,
+) -> Stage:
+    """Change gravity on the paper's dimensional schedule, then relax for fixed seconds.
+
+    The paper's preparation (section 2): gravity reduced linearly from Earth to the Moon
+    over 1 s, then to Bennu over 10 s, and the bed relaxed for 1 s (Moon) or 70 s (Bennu),
+    with nothing but the contact damping. `segments` lists (gravity [m/s^2], duration [s])
+    of each linear ramp, `relax_s` the final undamped relaxation [s]. There is no rest
+    criterion in this protocol: the bed's motion over a final `hold` t_g is measured and
+    recorded (`at_rest`, `rest_rms_max`), not enforced.
+
+    Each ramp runs in `chunks` pieces. With `scale_material` the contact law follows
+    gravity (E proportional to g, eta_n0 to sqrt(g), relative to `bed.material`, which is
+    the law at the final gravity), so only the schedule differs from exact similarity (arm
+    A3); otherwise `bed.material` acts throughout (the paper, arm A4). gamma_s follows g
+    in both (the Bond number is kept along the ramp; the paper does not say how its
+    cohesive beds were brought to low gravity). The floor is re-made with each law.
+    """
+    if not segments:
+        raise DemError("ramp_gravity needs at least one (gravity, duration) segment")
+    g_end = segments[-1][0]
+    g0 = parent.g
+    gamma_end = parent.gamma_s * g_end / g0
+
+    def law(g_now: float) -> tuple[BedSpec, float]:
+        material = similar_material(bed.material, g_end, g_now) if scale_material else bed.material
+        return dataclasses.replace(bed, material=material), gamma_end * g_now / g_end
+
+    pieces, total = [], 0
+    g_from = g0
+    for g_to, duration in segments:
+        for k in range(chunks):
+            ga = g_from + (g_to - g_from) * k / chunks
+            gb = g_from + (g_to - g_from) * (k + 1) / chunks
+            spec_k, gam_k = law(ga)
+            # The piece starts at the larger load; its step is that gravity's.
+            g_hi = max(ga, gb)
+            dt_k = time_step(spec_k, numerics, math.sqrt(g_hi * bed.r_mean), gam_k, g_hi)
+            n = D.steps(duration / chunks, dt_k)
+            pieces += [
+                f"pair_coeff * * {D.contact_model(spec_k, gam_k)}",
+                "unfix floor",
+                f"fix floor all wall/gran granular {D.contact_model(spec_k, 0.0)} yplane 0.0 NULL",
+                f"variable gnow equal {D.fmt(ga)}+({D.fmt(gb - ga)})*(step-{total})/{n}",
+                f"timestep {D.fmt(dt_k)}",
+                f"run {n}",
+            ]
+            total += n
+        g_from = g_to
+    final, gamma_f = law(g_end)
+    dt = time_step(final, numerics, math.sqrt(g_end * bed.r_mean), gamma_f, g_end)
+    relax = D.steps(relax_s, dt)
+    hold = D.steps(bed.protocol.hold * bed.grain_time(g_end), dt)
+    every = max(1, hold // 200)
+
+    def build(path: Path) -> tuple[str, int]:
+        deck = "\n".join(
+            [
+                "# drft DEM stage: gravity changed on the paper's schedule",
+                _from_restart(parent, final, numerics, parent.gamma_s, multi=False),
+                f"variable gnow equal {D.fmt(g0)}",
+                "fix grav mobile gravity v_gnow vector 0 -1 0",
+                "fix nve mobile nve/sphere disc",
+                "fix twod all enforce2d",
+                D.kinetic_energy_vars("mobile"),
+                D.thermo(2000),
+                *pieces,
+                f"pair_coeff * * {D.contact_model(final, gamma_f)}",
+                "unfix floor",
+                f"fix floor all wall/gran granular {D.contact_model(final, 0.0)} yplane 0.0 NULL",
+                "unfix grav",
+                f"fix grav mobile gravity {D.fmt(g_end)} vector 0 -1 0",
+                f"timestep {D.fmt(dt)}",
+                f"run {relax}",
+                # Measured, not enforced: the paper relaxes for fixed times.
+                f"fix holdrec all ave/time {every} 1 {every} v_vrms file hold.txt",
+                f"run {hold}",
+                "unfix holdrec",
+                'print "${keg}" file ke.txt screen no',
+                "write_restart bed.restart",
+                "write_data bed.data nocoeff",
+                "write_dump all custom bed.dump id type radius mass x y vx vy modify sort id",
+            ]
+        )
+        return deck, total + relax + hold
+
+    def finish(path: Path) -> dict:
+        return {**_bed_results(path, final, g_end), "dt": dt, "ramp_steps": total}
+
+    record = {
+        **_bed_record(final, numerics),
+        "parent": parent.key,
+        "g": g_end,
+        "g_from": g0,
+        "gamma_s": gamma_end,
+        "segments": [list(s) for s in segments],
+        "relax_s": relax_s,
+        "scale_material": scale_material,
+        "chunks": chunks,
+    }
+    return _stage("ramp", record, build, finish, numerics, root, progress)
+
+
 # ------------------------------------------------------------------------- impacts
 
 
@@ -717,6 +883,8 @@ def run_impact(
     spec: ImpactSpec,
     *,
     keep_history: bool = True,
+    require_rest: bool = True,
+    diagnostics: bool = False,
     root: Path | None = None,
     progress: Progress | None = None,
 ) -> Stage:
@@ -724,6 +892,14 @@ def run_impact(
 
     `keep_history=False` starts from the bed's data file, without tangential contact
     history (the null control's scale-free handover; see `_from_restart`).
+    `require_rest=False` accepts a bed that failed the rest criterion (the paper's own
+    fixed-time preparation, arms A3 and A4); its rest record goes with the impact.
+    `diagnostics=True` also records, exactly (not from sampled output): the grain-grain
+    contacts present at release and at the end (`contacts_start.txt`, `contacts_end.txt`:
+    ids and distance; bonds formed and broken follow), the largest contact force on the
+    disc over every step, and the mechanical energy (kinetic with disc inertia, plus
+    gravitational) of everything that moves at release and at the end, whose difference
+    is the energy dissipated by contact damping and friction together.
 
     The disc (radius a, length L, mass rho pi a^2 L) is released with its lowest point
     `spec.release_gap` above the local surface, with the velocity it would have after
@@ -743,7 +919,8 @@ def run_impact(
     g = parent.g
     gamma_s = parent.gamma_s
     a = spec.radius
-    bed_at_rest(parent)
+    if require_rest:
+        bed_at_rest(parent)
     disc_ke = 0.5 * bed.disc_mass(a) * spec.speed**2
     bed_ke = parent.info["ke_per_grain"] * parent.info["n_grains"]
     u0, w0 = release_velocity(spec, g)
@@ -806,13 +983,16 @@ def run_impact(
                 f"variable stop equal (step>{min_steps})*((v_spd<{D.fmt(spec.rest_speed * math.sqrt(g * a))})"
                 f"+(v_yd>{D.fmt(a * (1 + spec.escape_height))})*(v_wd>0))",
                 f"fix halt all halt {every} v_stop > 0.5 error continue message no",
+                *(_diagnostics_before(g, n_disc) if diagnostics else []),
                 D.thermo(every * 10),
                 f"run {total}",
+                *(_diagnostics_after() if diagnostics else []),
             ]
         )
         return deck, total
 
     def finish(path: Path) -> dict:
+        extra = _diagnostics_read(path, grains, n_disc, a) if diagnostics else {}
         snap = np.loadtxt(path / "snap.txt", ndmin=2, comments="#")
         avg = np.loadtxt(path / "avg.txt", ndmin=2, comments="#")
         s = pd.DataFrame(snap, columns=["step", "t", "x", "z", "u", "w", "omega"])
@@ -843,6 +1023,10 @@ def run_impact(
             "t_end": float(traj["t"].iloc[-1]),
             "bed_ke_fraction": bed_ke / disc_ke,
             "bed_rest_rms": parent.info["rest_rms_max"],
+            "bed_at_rest": bool(parent.info.get("at_rest", False)),
+            # Bed kinetic energy per grain before the impact [m g r_mean].
+            "bed_ke_ratio": parent.info["ke_per_grain"] / (bed.disc_mass(bed.r_mean) * g * bed.r_mean),
+            **extra,
         }
 
     record = {
@@ -853,7 +1037,79 @@ def run_impact(
         "impact": spec,
         "keep_history": keep_history,
     }
+    # Non-default options only, so that the keys of existing stages stay valid.
+    if not require_rest:
+        record["require_rest"] = False
+    if diagnostics:
+        record["diagnostics"] = DIAGNOSTICS_VERSION
     return _stage("impact", record, build, finish, numerics, root, progress)
+
+
+#: Version of the impact diagnostics (in the key of impacts that record them).
+DIAGNOSTICS_VERSION = 1
+
+
+def _energy_vars(g: float) -> list[str]:
+    return [
+        f"variable mech_atom atom v_ke_atom+mass*{D.fmt(g)}*y",
+        "compute mech moving reduce sum v_mech_atom",
+    ]
+
+
+def _diagnostics_before(g: float, n_disc: int) -> list[str]:
+    """Deck lines before the impact run: contact list and energy at release, and the
+    per-step disc force recorded in full (its maximum is exact, not sampled)."""
+    return [
+        "compute pdist all pair/local dist force",
+        "compute pids all property/local patom1 patom2",
+        *_energy_vars(g),
+        "run 0 post no",
+        "write_dump all local contacts_start.txt c_pids[1] c_pids[2] c_pdist[1] c_pdist[2] modify format float %.17g",
+        'print "$(c_mech:%.17g)" file energy_start.txt screen no',
+        f"variable fdisc equal sqrt(fx[{n_disc}]^2+(fy[{n_disc}]+mass[{n_disc}]*{D.fmt(g)})^2)",
+        "fix fdiscv all vector 1 v_fdisc",
+    ]
+
+
+def _diagnostics_after() -> list[str]:
+    return [
+        "write_dump all local contacts_end.txt c_pids[1] c_pids[2] c_pdist[1] c_pdist[2] modify format float %.17g",
+        'print "$(c_mech:%.17g) $(max(f_fdiscv):%.17g)" file energy_end.txt screen no',
+    ]
+
+
+def _contact_pairs(path: Path, grains: set[int]) -> set[tuple[int, int]]:
+    """Grain-grain pairs in contact in a `write_dump local` file of ids, distance and
+    normal force (the pair list also holds neighbours within the cutoff that do not
+    touch; a contact is a pair with a non-zero force, attractive or repulsive)."""
+    lines = path.read_text().splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith("ITEM: ENTRIES")) + 1
+    pairs = set()
+    for line in lines[start:]:
+        if not line.strip():
+            continue
+        i, j, _, f = line.split()
+        i, j = int(float(i)), int(float(j))
+        if float(f) != 0.0 and i in grains and j in grains:
+            pairs.add((min(i, j), max(i, j)))
+    return pairs
+
+
+def _diagnostics_read(path: Path, grains: pd.DataFrame, n_disc: int, a: float) -> dict:
+    ids = set(grains["id"].astype(int))
+    before = _contact_pairs(path / "contacts_start.txt", ids)
+    after = _contact_pairs(path / "contacts_end.txt", ids)
+    e0 = float((path / "energy_start.txt").read_text().split()[0])
+    e1, f_peak = (float(x) for x in (path / "energy_end.txt").read_text().split()[:2])
+    return {
+        "contacts_start": len(before),
+        "contacts_end": len(after),
+        "contacts_broken": len(before - after),
+        "contacts_formed": len(after - before),
+        "disc_force_peak": f_peak,
+        "energy_start": e0,
+        "energy_dissipated": e0 - e1,
+    }
 
 
 # -------------------------------------------------------------------- plate, tensile

@@ -1,0 +1,372 @@
+"""Why the DEM does not collapse: statistics of the arms experiment (`drft dem arms`).
+
+Every arm (`dem_reference.ARMS`) runs the same release points at Earth and at another
+gravity from the same bed, so each impact has a twin: the paired difference
+d = X(g) - X(Earth) of a scaled observable X is the arm's between-gravity effect, and the
+spread of X across release points at one gravity is the scatter it must beat.
+
+- `arm_observables`: per impact, the depth-aware outcome and scaled observables.
+- `cell_summary`: per cell (arm, gravity, Bond case), means with 95 % t intervals and
+  outcome fractions with Wilson intervals.
+- `paired_differences`: per arm, the mean paired difference with its 95 % interval, a
+  paired t test and an exact sign-flip test, against the Earth spread.
+- `factorial_anova`: the 2 x 2 design (E, eta_n0) = (scaled, paper) of arms A0, A1, A2,
+  A12: a two-way analysis of variance of the paired differences, so the report can say
+  which factor carries the non-collapse and how sure it is.
+- `arms_verdict`: the plain statements drawn from those tables.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pandas as pd
+
+# The classifier's outcomes ("unresolved": the run ended undecided).
+from drft import OUTCOMES
+
+#: Scaled observables of one impact, with their units (table column -> unit).
+OBSERVABLES = {
+    "depth": "a (deepest point of the disc's bottom below the surface)",
+    "exit_speed": "sqrt(g a) (disc speed at the end of the run)",
+    "runout": "a (x travelled after first contact)",
+    "contact_fraction": "- (fraction of the time after first contact spent touching grains)",
+}
+
+#: Diagnostics, scaled (column -> unit).
+DIAGNOSTICS = {
+    "bonds_broken": "- (grain-grain contacts at release absent at the end)",
+    "bonds_formed": "- (grain-grain contacts at the end absent at release)",
+    "force_peak": "m_disc g (largest contact force on the disc over every step)",
+    "dissipated": "- (mechanical energy lost over the run / disc kinetic energy at impact)",
+    "bed_ke": "m g r_mean (bed kinetic energy per grain before the impact)",
+}
+
+#: The 2 x 2 design: arm -> (paper E, paper eta_n0).
+FACTORIAL = {"A0": (False, False), "A1": (True, False), "A2": (False, True), "A12": (True, True)}
+
+
+def arm_observables(runs: pd.DataFrame, traj: pd.DataFrame) -> pd.DataFrame:
+    """Per impact of the arms export: outcome and scaled observables (`OBSERVABLES`,
+    `DIAGNOSTICS`), with `arm`, `gravity`, `bennu_gamma_s` [J/m^2], `location` [-].
+
+    The Earth member shared by every arm has `arm` "earth". Trajectory rows are the DEM's
+    fixed output interval (0.01 sqrt(a/g)); the contact fraction counts an interval as in
+    contact when any step of it touched grains.
+    """
+    from dem_reference import impact_outcome
+
+    if runs.empty:
+        return pd.DataFrame()
+    by_run = dict(tuple(traj.groupby("run_id")))
+    rows = []
+    for _, r in runs.iterrows():
+        t = by_run[r["run_id"]]
+        a, g = float(r["radius"]), float(r["g"])
+        z, x = t["z"].to_numpy(), t["x"].to_numpy()
+        tt = t["t"].to_numpy()
+        touching = t["contacts"].to_numpy() > 0
+        first = np.flatnonzero(touching)
+        if len(first):
+            k = first[0]
+            dt = np.diff(tt[k:])
+            frac = float(np.sum(dt * touching[k + 1 :]) / max(tt[-1] - tt[k], 1e-300))
+            runout = float(x[-1] - x[k]) / a
+        else:
+            frac, runout = 0.0, math.nan
+        m_disc = float(r["disc_mass"])
+        ke_disc = 0.5 * m_disc * float(r["speed"]) ** 2
+        rows.append(
+            {
+                "run_id": r["run_id"],
+                "arm": r["arm"],
+                "gravity": r["gravity"],
+                "bennu_gamma_s": float(r["bennu_gamma_s"]),
+                "location": float(r["location"]),
+                "outcome": impact_outcome(t, a, g),
+                "depth": float(max(0.0, np.max(a - z))) / a,
+                "exit_speed": float(math.hypot(t["u"].iloc[-1], t["w"].iloc[-1])) / math.sqrt(g * a),
+                "runout": runout,
+                "contact_fraction": frac,
+                "bonds_broken": int(r["contacts_broken"]),
+                "bonds_formed": int(r["contacts_formed"]),
+                "force_peak": float(r["disc_force_peak"]) / (m_disc * g),
+                "dissipated": float(r["energy_dissipated"]) / ke_disc,
+                "bed_ke": float(r["bed_ke_ratio"]),
+                "bed_at_rest": bool(r["bed_at_rest"]),
+                "pi_e": float(r["pi_e"]),
+                "pi_eta": float(r["pi_eta"]),
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def t_interval(values: np.ndarray, level: float = 0.95) -> tuple[float, float, float]:
+    """Mean and two-sided `level` Student-t interval of `values` (NaN dropped)."""
+    from scipy import stats
+
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    if len(v) == 0:
+        return math.nan, math.nan, math.nan
+    m = float(v.mean())
+    if len(v) < 2:
+        return m, math.nan, math.nan
+    h = float(stats.t.ppf(0.5 + level / 2, len(v) - 1) * v.std(ddof=1) / math.sqrt(len(v)))
+    return m, m - h, m + h
+
+
+def wilson_interval(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion k / n."""
+    from scipy import stats
+
+    if n == 0:
+        return math.nan, math.nan
+    zq = float(stats.norm.ppf(0.5 + level / 2))
+    p = k / n
+    centre = (p + zq**2 / (2 * n)) / (1 + zq**2 / n)
+    half = zq * math.sqrt(p * (1 - p) / n + zq**2 / (4 * n**2)) / (1 + zq**2 / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def cell_summary(obs: pd.DataFrame) -> pd.DataFrame:
+    """Per cell (arm, gravity, bennu_gamma_s): n, mean and 95 % interval of every
+    observable and diagnostic, and outcome fractions with Wilson intervals."""
+    rows = []
+    for (arm, gravity, gb), c in obs.groupby(["arm", "gravity", "bennu_gamma_s"], sort=False):
+        row = {"arm": arm, "gravity": gravity, "bennu_gamma_s": gb, "n": len(c)}
+        for col in (*OBSERVABLES, *DIAGNOSTICS):
+            m, lo, hi = t_interval(c[col].to_numpy())
+            row |= {col: m, f"{col}_lo": lo, f"{col}_hi": hi}
+        for o in OUTCOMES:
+            k = int((c["outcome"] == o).sum())
+            lo, hi = wilson_interval(k, len(c))
+            row |= {f"frac_{o}": k / len(c), f"frac_{o}_lo": lo, f"frac_{o}_hi": hi}
+        row["beds_at_rest"] = float(c["bed_at_rest"].mean())
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _sign_flip_p(d: np.ndarray) -> float:
+    """Exact two-sided sign-flip (paired permutation) p-value of mean(d) = 0."""
+    d = d[np.isfinite(d)]
+    n = len(d)
+    if n == 0:
+        return math.nan
+    observed = abs(d.mean())
+    if n <= 16:
+        signs = np.array(list(itertools.product((1.0, -1.0), repeat=n)))
+    else:  # more than 65,536 patterns: a fixed random sample of them
+        signs = np.random.default_rng(0).choice((1.0, -1.0), size=(65536, n))
+    means = np.abs((signs * d).mean(axis=1))
+    return float(np.mean(means >= observed - 1e-12 * max(observed, 1e-300)))
+
+
+def _pairs(obs: pd.DataFrame) -> pd.DataFrame:
+    """Each non-Earth impact with its Earth twin (same Bond case and release point)."""
+    earth = obs[obs["arm"] == "earth"]
+    other = obs[obs["arm"] != "earth"]
+    return other.merge(earth, on=["bennu_gamma_s", "location"], suffixes=("", "_earth"))
+
+
+def paired_differences(obs: pd.DataFrame) -> pd.DataFrame:
+    """Per arm, gravity, Bond case and observable: the mean paired difference
+    d = X(g) - X(Earth) with its 95 % t interval, the paired t-test and exact sign-flip
+    p-values, the Earth spread (sample standard deviation across release points) and
+    their ratio; for the outcome, the fraction of release points whose outcome changed
+    (Wilson interval)."""
+    from scipy import stats
+
+    pairs = _pairs(obs)
+    rows = []
+    for (arm, gravity, gb), c in pairs.groupby(["arm", "gravity", "bennu_gamma_s"], sort=False):
+        for col in OBSERVABLES:
+            d = (c[col] - c[f"{col}_earth"]).to_numpy(dtype=float)
+            d = d[np.isfinite(d)]
+            m, lo, hi = t_interval(d)
+            earth_sd = (
+                float(np.nanstd(c[f"{col}_earth"].to_numpy(dtype=float), ddof=1)) if len(c) > 1 else math.nan
+            )
+            p_t = float(stats.ttest_1samp(d, 0.0).pvalue) if len(d) > 1 and np.ptp(d) > 0 else math.nan
+            rows.append(
+                {
+                    "arm": arm,
+                    "gravity": gravity,
+                    "bennu_gamma_s": gb,
+                    "observable": col,
+                    "n": int(len(d)),
+                    "mean_difference": m,
+                    "ci_lo": lo,
+                    "ci_hi": hi,
+                    "p_t": p_t,
+                    "p_sign_flip": _sign_flip_p(d),
+                    "earth_spread": earth_sd,
+                    "difference_over_spread": abs(m) / earth_sd if earth_sd > 0 else math.nan,
+                }
+            )
+        changed = int((c["outcome"] != c["outcome_earth"]).sum())
+        lo, hi = wilson_interval(changed, len(c))
+        rows.append(
+            {
+                "arm": arm,
+                "gravity": gravity,
+                "bennu_gamma_s": gb,
+                "observable": "outcome_changed",
+                "n": int(len(c)),
+                "mean_difference": changed / len(c),
+                "ci_lo": lo,
+                "ci_hi": hi,
+                "p_t": math.nan,
+                "p_sign_flip": math.nan,
+                "earth_spread": math.nan,
+                "difference_over_spread": math.nan,
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def factorial_anova(obs: pd.DataFrame) -> pd.DataFrame:
+    """Two-way ANOVA of the paired differences over the (E, eta_n0) design of arms A0,
+    A1, A2, A12, per gravity, Bond case and observable.
+
+    Rows: factor (`E`, `eta`, `E x eta`, `residual`), sum of squares, degrees of freedom,
+    F, p and partial eta^2. Computed only where all four cells have the same number
+    (>= 2) of pairs (a balanced design, so the sums of squares are unique).
+    """
+    from scipy import stats
+
+    pairs = _pairs(obs)
+    pairs = pairs[pairs["arm"].isin(FACTORIAL)]
+    rows = []
+    for (gravity, gb), c in pairs.groupby(["gravity", "bennu_gamma_s"], sort=False):
+        for col in OBSERVABLES:
+            cells = {}
+            for arm in FACTORIAL:
+                d = (c.loc[c["arm"] == arm, col] - c.loc[c["arm"] == arm, f"{col}_earth"]).to_numpy(float)
+                cells[arm] = d[np.isfinite(d)]
+            sizes = {len(v) for v in cells.values()}
+            if len(sizes) != 1 or sizes.pop() < 2:
+                continue
+            n = len(cells["A0"])
+            y = np.array([[cells["A0"], cells["A2"]], [cells["A1"], cells["A12"]]])  # [E, eta, rep]
+            grand = y.mean()
+            m_e = y.mean(axis=(1, 2))
+            m_eta = y.mean(axis=(0, 2))
+            m_cell = y.mean(axis=2)
+            ss_e = 2 * n * float(np.sum((m_e - grand) ** 2))
+            ss_eta = 2 * n * float(np.sum((m_eta - grand) ** 2))
+            ss_int = n * float(np.sum((m_cell - m_e[:, None] - m_eta[None, :] + grand) ** 2))
+            ss_res = float(np.sum((y - m_cell[..., None]) ** 2))
+            df_res = 4 * (n - 1)
+            ms_res = ss_res / df_res
+            for name, ss in (("E", ss_e), ("eta", ss_eta), ("E x eta", ss_int)):
+                f = ss / ms_res if ms_res > 0 else math.inf
+                rows.append(
+                    {
+                        "gravity": gravity,
+                        "bennu_gamma_s": gb,
+                        "observable": col,
+                        "factor": name,
+                        "ss": ss,
+                        "df": 1,
+                        "F": f,
+                        "p": float(stats.f.sf(f, 1, df_res)) if math.isfinite(f) else 0.0,
+                        "partial_eta2": ss / (ss + ss_res) if ss + ss_res > 0 else math.nan,
+                    }
+                )
+            rows.append(
+                {
+                    "gravity": gravity,
+                    "bennu_gamma_s": gb,
+                    "observable": col,
+                    "factor": "residual",
+                    "ss": ss_res,
+                    "df": df_res,
+                    "F": math.nan,
+                    "p": math.nan,
+                    "partial_eta2": math.nan,
+                }
+            )
+    return pd.DataFrame(rows)
+
+
+def arms_verdict(diffs: pd.DataFrame, anova: pd.DataFrame, alpha: float = 0.05) -> list[str]:
+    """Plain statements from `paired_differences` and `factorial_anova` (depth and
+    run-out are the observables the paper's trajectories show)."""
+    out = []
+    if diffs.empty:
+        return ["No arm has both members computed yet."]
+    for (gravity, gb), c in diffs.groupby(["gravity", "bennu_gamma_s"], sort=False):
+        bo = "Bo = inf" if gb == 0 else f"Bennu gamma_s {gb:g} J/m^2 (Bond-matched)"
+        for obs_name in ("depth", "runout"):
+            sel = c[c["observable"] == obs_name]
+            parts = []
+            for _, r in sel.iterrows():
+                sig = "differs" if r["p_sign_flip"] < alpha else "no detectable difference"
+                parts.append(
+                    f"{r['arm']} {r['mean_difference']:+.2f} [{r['ci_lo']:+.2f}, {r['ci_hi']:+.2f}] a "
+                    f"(p {r['p_sign_flip']:.2g}, {sig})"
+                )
+            if parts:
+                out.append(f"{gravity} vs Earth, {bo}, {obs_name}: " + "; ".join(parts) + ".")
+    if not anova.empty:
+        for (gravity, gb, obs_name), c in anova.groupby(
+            ["gravity", "bennu_gamma_s", "observable"], sort=False
+        ):
+            if obs_name not in ("depth", "runout"):
+                continue
+            eff = c[c["factor"] != "residual"]
+            sig = eff[eff["p"] < alpha]
+            bo = "Bo = inf" if gb == 0 else f"Bennu gamma_s {gb:g}"
+            if sig.empty:
+                out.append(
+                    f"{gravity}, {bo}, {obs_name}: neither E nor eta_n0 (nor their interaction) carries a "
+                    f"detectable part of the between-gravity difference (all p >= {alpha:g})."
+                )
+            else:
+                out.append(
+                    f"{gravity}, {bo}, {obs_name}: "
+                    + "; ".join(
+                        f"{r['factor']} carries it (F {r['F']:.3g}, p {r['p']:.2g}, partial eta^2 {r['partial_eta2']:.2f})"
+                        for _, r in sig.iterrows()
+                    )
+                    + "."
+                )
+    return out
+
+
+def arms_figure(diffs: pd.DataFrame, *, observable: str = "depth", ax=None):
+    """Mean paired difference X(g) - X(Earth) per arm with its 95 % interval, one colour
+    per Bond case; the shaded band is +-1 Earth spread. Returns the figure."""
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(7, 3.6))
+    else:
+        fig = ax.figure
+    sel = diffs[diffs["observable"] == observable]
+    cases = sorted(sel["bennu_gamma_s"].unique())
+    labels = list(dict.fromkeys(f"{r.arm} {r.gravity}" for r in sel.itertuples()))
+    xpos = {lab: i for i, lab in enumerate(labels)}
+    for j, gb in enumerate(cases):
+        c = sel[sel["bennu_gamma_s"] == gb]
+        x = (
+            np.array([xpos[f"{r.arm} {r.gravity}"] for r in c.itertuples()])
+            + (j - (len(cases) - 1) / 2) * 0.2
+        )
+        y = c["mean_difference"].to_numpy()
+        err = np.vstack([y - c["ci_lo"].to_numpy(), c["ci_hi"].to_numpy() - y])
+        name = "Bo = inf" if gb == 0 else f"Bond-matched (Bennu gamma_s {gb:g} J/m^2)"
+        ax.errorbar(x, y, yerr=err, fmt="o", capsize=3, label=name)
+        spread = float(np.nanmedian(c["earth_spread"]))
+        if np.isfinite(spread):
+            ax.axhspan(-spread, spread, alpha=0.08, color=f"C{j}")
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.set_xticks(range(len(labels)), labels, rotation=30, ha="right")
+    ax.set_ylabel(f"{observable}(g) - {observable}(Earth) [{OBSERVABLES[observable].split(' ')[0]}]")
+    ax.set_title("Between-gravity difference per arm (95 % interval; band: Earth spread)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
