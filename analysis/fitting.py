@@ -1,10 +1,14 @@
 """Coefficients from DEM records: alpha and lambda from plate drag, sigma from tensile tests.
 
 Plate drag after Agarwal et al. (2021): for a plate at constant speed v, the resistive
-stress is F/A = alpha |z| + lambda rho_c v^2. alpha comes from quasi-static runs (the slope
-of F/A against the centroid depth, through the origin), lambda from faster runs
-((F/A - alpha z) / (rho_c v^2), least squares over the runs). In 2D, forces are per metre
-out of plane and the plate's area per metre is its height.
+stress is F/A = alpha |z| + lambda rho_c v^2. alpha comes from quasi-static runs (plate
+Froude number v / sqrt(g h) <= 0.05): the slope of F/A against the centroid depth over
+several depths, with an intercept (a cohesive bed resists at zero depth too), or through
+the origin when the runs have one depth only; lambda from faster runs
+((F/A - alpha z - intercept) / (rho_c v^2), least squares over the runs). The plate's area
+is h L (L the out-of-plane length); records with `stress_x` carry F/A already, older ones
+only the force (their area is the height, L = 1 m). Only the steady part of a record
+counts (`steady`, else all but its first `skip` fraction).
 """
 
 from __future__ import annotations
@@ -35,6 +39,10 @@ PLATE_RUNS = Schema(
         Column("dt", unit="s", lo=0.0, lo_open=True, required=False),
         Column("rows", "integer", lo=0.0, required=False),
         Column("wall_s", unit="s", lo=0.0, required=False),
+        Column("ramp", unit="plate heights", lo=0.0, required=False),
+        Column("plate_froude", unit="- (v / sqrt(g h))", lo=0.0, lo_open=True, required=False),
+        Column("length", unit="m", lo=0.0, lo_open=True, required=False),
+        Column("steady_rows", "integer", lo=0.0, required=False),
     ),
     key="run_id",
     unique=("run_id",),
@@ -46,12 +54,16 @@ PLATE_RECORDS = Schema(
     (
         Column("run_id", "text"),
         Column("depth_centroid", unit="m", lo=0.0, lo_open=True),
-        Column("fx", unit="N/m"),
-        Column("fz", unit="N/m"),
+        Column("fx", unit="N"),
+        Column("fz", unit="N"),
         Column("t", unit="s", lo=0.0, required=False),
         Column("displacement", unit="m", required=False),
         Column("depth_top", unit="m", required=False),
         Column("depth_bottom", unit="m", required=False),
+        Column("speed", unit="m/s", required=False),
+        Column("stress_x", unit="Pa", required=False),
+        Column("stress_z", unit="Pa", required=False),
+        Column("steady", "category", choices=("True", "False"), required=False),
     ),
     key="run_id",
 )
@@ -95,6 +107,25 @@ def _through_origin(x: np.ndarray, y: np.ndarray, yerr: np.ndarray) -> tuple[flo
     return slope, err
 
 
+def _linear(x: np.ndarray, y: np.ndarray, yerr: np.ndarray) -> tuple[float, float, float, float]:
+    """Weighted least-squares line y = a + b x: (b, b_err, a, a_err), errors inflated by
+    the scatter when the points disagree more than their errors say."""
+    floor = max(1e-12 * float(np.max(np.abs(y))), 1e-150)
+    w = (np.min(np.maximum(yerr, floor)) / np.maximum(yerr, floor)) ** 2  # relative weights, <= 1
+    unit = float(np.min(np.maximum(yerr, floor))) ** 2  # the weights' scale, for the errors
+    sw, sx, sy = w.sum(), (w * x).sum(), (w * y).sum()
+    sxx, sxy = (w * x * x).sum(), (w * x * y).sum()
+    det = sw * sxx - sx**2
+    b = float((sw * sxy - sx * sy) / det)
+    a = float((sxx * sy - sx * sxy) / det)
+    b_err, a_err = float(np.sqrt(unit * sw / det)), float(np.sqrt(unit * sxx / det))
+    if len(x) > 2:
+        chi2 = np.sum(w * (y - a - b * x) ** 2) / unit / (len(x) - 2)
+        scale = float(np.sqrt(max(chi2, 1.0)))
+        b_err, a_err = b_err * scale, a_err * scale
+    return b, b_err, a, a_err
+
+
 def fit_plate(
     runs: pd.DataFrame,
     records: pd.DataFrame,
@@ -107,29 +138,47 @@ def fit_plate(
 
     Arguments:
         runs: one row per run (schema `PLATE_RUNS`): `run_id` (unique), `speed` > 0 [m/s],
-            `height` > 0 [m]; one bed.
+            `height` > 0 [m], optionally `plate_froude` and `length` [m]; one bed.
         records: (schema `PLATE_RECORDS`) `run_id`, `depth_centroid` > 0 [m], `fx`, `fz`
-            [N per m], all finite; rows for every run.
+            [N], all finite; optionally `stress_x`, `stress_z` [Pa] and `steady`.
         rho_c: critical density of the bed [kg/m^3], > 0.
-        qs_speed: speeds up to this are quasi-static [m/s] (default: the slowest run); at
-            least the slowest run's speed.
-        skip: fraction of each record discarded as transient, in [0, 1).
+        qs_speed: speeds up to this are quasi-static [m/s] (default: runs with a plate
+            Froude number <= 0.05 where `plate_froude` is given, else the slowest run);
+            at least the slowest run's speed.
+        skip: fraction of a record without a `steady` column discarded as transient, in
+            [0, 1).
 
     Returns:
-        dict with alpha_x, alpha_z [N/m^3] and their errors, lambda and its error (NaN if
-        no run is faster than quasi-static), zeta_li2013 [N/m^3], and per-run stresses.
+        dict with alpha_x, alpha_z [N/m^3] and their errors, the intercepts c_x, c_z [Pa]
+        of the depth fit (0 when fitted through the origin), `alpha_method` (`depth
+        slope` over several depths, or `through origin` with one depth), lambda and its
+        error (NaN if no run is faster than quasi-static), zeta_li2013 [N/m^3], and the
+        per-run steady stresses.
 
     Raises:
         drft.ParameterError: a table that does not fit its schema (the row and column are
             named: NaN, inf, a speed or height <= 0, a missing column, no rows), a run
-            without records or with too few samples, or rho_c, qs_speed, skip out of range.
+            without records or with too few steady samples, no quasi-static run, or
+            rho_c, qs_speed, skip out of range.
     """
+    from dem_reference._params import QUASI_STATIC_FROUDE
+
     runs = validate_frame(runs, PLATE_RUNS, parameter="runs")
     records = validate_frame(records, PLATE_RECORDS, parameter="records")
     rho_c = check_positive("rho_c", rho_c, "kg/m^3")
     skip = check_range("skip", skip, 0.0, 1.0, hi_open=True)
     slowest = float(runs["speed"].min())
-    qs = slowest if qs_speed is None else check_positive("qs_speed", qs_speed, "m/s")
+    if qs_speed is None and "plate_froude" in runs.columns:
+        quasi = runs["plate_froude"].to_numpy(float) <= QUASI_STATIC_FROUDE * (1 + 1e-9)
+        if not quasi.any():
+            raise drft.ParameterError(
+                "runs",
+                f"slowest plate Froude number {runs['plate_froude'].min():.3g}",
+                f"at least one quasi-static run (plate Froude number <= {QUASI_STATIC_FROUDE:g})",
+            )
+        qs = float(runs.loc[quasi, "speed"].max())
+    else:
+        qs = slowest if qs_speed is None else check_positive("qs_speed", qs_speed, "m/s")
     if qs < slowest:
         raise drft.ParameterError("qs_speed", qs_speed, f">= the slowest run's speed, {slowest:g} m/s")
     by_run = dict(tuple(records.groupby("run_id", sort=False)))
@@ -140,9 +189,16 @@ def fit_plate(
             raise drft.ParameterError(
                 "records", f"no rows for run_id {r['run_id']!r}", "records for every run in runs"
             )
-        name = f"records of run_id {r['run_id']!r}"
-        sx, ex = steady_mean(-rec["fx"].to_numpy() / r["height"], skip, name=name)
-        sz, ez = steady_mean(rec["fz"].to_numpy() / r["height"], skip, name=name)
+        name = f"steady records of run_id {r['run_id']!r}"
+        if "steady" in rec.columns:
+            rec, cut = rec[rec["steady"].astype(str) == "True"], 0.0
+        else:
+            cut = skip
+        area = float(r["height"]) * (float(r["length"]) if "length" in r.index else 1.0)
+        sxv = rec["stress_x"].to_numpy() if "stress_x" in rec.columns else -rec["fx"].to_numpy() / area
+        szv = rec["stress_z"].to_numpy() if "stress_z" in rec.columns else rec["fz"].to_numpy() / area
+        sx, ex = steady_mean(sxv, cut, name=name)
+        sz, ez = steady_mean(szv, cut, name=name)
         rows.append(
             {
                 "run_id": r["run_id"],
@@ -156,24 +212,33 @@ def fit_plate(
         )
     per = pd.DataFrame(rows)
     q = per[per["speed"] <= qs]
-    ax, ax_err = _through_origin(
-        q["depth"].to_numpy(), q["stress_x"].to_numpy(), q["stress_x_err"].to_numpy()
-    )
-    az, az_err = _through_origin(
-        q["depth"].to_numpy(), q["stress_z"].to_numpy(), q["stress_z_err"].to_numpy()
-    )
+    depth = q["depth"].to_numpy()
+    if len(np.unique(depth)) >= 2:
+        method = "depth slope"
+        ax, ax_err, cx, cx_err = _linear(depth, q["stress_x"].to_numpy(), q["stress_x_err"].to_numpy())
+        az, az_err, cz, cz_err = _linear(depth, q["stress_z"].to_numpy(), q["stress_z_err"].to_numpy())
+    else:
+        method = "through origin"
+        ax, ax_err = _through_origin(depth, q["stress_x"].to_numpy(), q["stress_x_err"].to_numpy())
+        az, az_err = _through_origin(depth, q["stress_z"].to_numpy(), q["stress_z_err"].to_numpy())
+        cx = cx_err = cz = cz_err = 0.0
     fast = per[per["speed"] > qs]
     lam, lam_err = float("nan"), float("nan")
     if len(fast):
-        excess = fast["stress_x"].to_numpy() - ax * fast["depth"].to_numpy()
-        err = np.hypot(fast["stress_x_err"].to_numpy(), ax_err * fast["depth"].to_numpy())
+        excess = fast["stress_x"].to_numpy() - ax * fast["depth"].to_numpy() - cx
+        err = np.hypot(fast["stress_x_err"].to_numpy(), np.hypot(ax_err * fast["depth"].to_numpy(), cx_err))
         lam, lam_err = _through_origin(rho_c * fast["speed"].to_numpy() ** 2, excess, err)
-    per["lambda_run"] = (per["stress_x"] - ax * per["depth"]) / (rho_c * per["speed"] ** 2)
+    per["lambda_run"] = (per["stress_x"] - ax * per["depth"] - cx) / (rho_c * per["speed"] ** 2)
     return {
         "alpha_x": ax,
         "alpha_x_err": ax_err,
         "alpha_z": az,
         "alpha_z_err": az_err,
+        "c_x": cx,
+        "c_x_err": cx_err,
+        "c_z": cz,
+        "c_z_err": cz_err,
+        "alpha_method": method,
         "lambda": lam,
         "lambda_err": lam_err,
         "zeta_li2013": ax / drft.li2013_plate_drag_generic(),
@@ -183,30 +248,58 @@ def fit_plate(
     }
 
 
-def tensile_table(tensile_runs: pd.DataFrame) -> pd.DataFrame:
-    """DEM peak tensile stress per gamma_s, next to the paper's fit and its listed values [Pa].
+def tensile_table(tensile_runs: pd.DataFrame, *, tolerance: float = 0.1) -> pd.DataFrame:
+    """DEM tensile strength per gravity and gamma_s, next to the paper's fit and its listed
+    values [Pa].
 
-    `separated` says whether the layer came free within the pulled distance (the force at
-    the end is within 5 % of zero relative to the initial load, the layer's weight); where it
-    did not, the peak is a lower bound.
+    Runs at several pulling speeds (`speed` [m/s]) are one row: `sigma_dem` is their mean
+    peak stress, `sigma_dem_err` half their range (the speed dependence, the test's
+    uncertainty), and `speed_independent` whether the speeds agree within `tolerance`
+    (relative). `sigma_dem` is the physical stress F / (W L) (`peak_stress`);
+    `sigma_dem_paper` is the paper's normalisation F / (W 2 r_mean) where the table has
+    `peak_stress_paper`. A run that never turned tensile has no peak (NaN): `tensile`
+    counts the runs that did; a cohesionless control must have none. `separated` says
+    whether every run's layer came free (final force within 5 % of zero relative to the
+    initial load); where it did not, the peak is a lower bound.
     """
     listed = dict(zip(drft.PAPER_GAMMA_S, drft.PAPER_SIGMA_LISTED, strict=True))
+    df = tensile_runs.copy()
+    if "speed" not in df.columns:
+        df["speed"] = np.nan
     rows = []
-    for _, r in tensile_runs.iterrows():
-        gs = float(r["gamma_s"])
-        sep = (
-            abs(float(r["final_force"])) <= 0.05 * abs(float(r["initial_force"]))
-            if "final_force" in r and "initial_force" in r
+    for (gravity, gs), c in df.groupby(["gravity", "gamma_s"], sort=False):
+        peaks = pd.to_numeric(c["peak_stress"], errors="coerce").to_numpy(float)
+        ok = np.isfinite(peaks) & (peaks > 0)
+        mean = float(peaks[ok].mean()) if ok.any() else np.nan
+        half = float(0.5 * np.ptp(peaks[ok])) if ok.sum() > 1 else np.nan
+        paper_norm = (
+            float(pd.to_numeric(c["peak_stress_paper"], errors="coerce")[ok].mean())
+            if "peak_stress_paper" in c.columns and ok.any()
             else np.nan
         )
+        if "final_force" in c.columns and "initial_force" in c.columns:
+            sep = bool(
+                (
+                    np.abs(c["final_force"].to_numpy(float))
+                    <= 0.05 * np.abs(c["initial_force"].to_numpy(float))
+                ).all()
+            )
+        else:
+            sep = np.nan
         rows.append(
             {
-                "gravity": r["gravity"],
-                "gamma_s": gs,
-                "sigma_dem": float(r["peak_stress"]),
+                "gravity": gravity,
+                "gamma_s": float(gs),
+                "runs": int(len(c)),
+                "speeds": ",".join(f"{v:g}" for v in c["speed"]),
+                "tensile": int(ok.sum()),
+                "sigma_dem": mean,
+                "sigma_dem_err": half,
+                "speed_independent": bool(half <= tolerance * mean) if ok.sum() > 1 else np.nan,
+                "sigma_dem_paper": paper_norm,
                 "separated": sep,
-                "sigma_paper_fit": drft.tensile_strength_fit(gs),
-                "sigma_paper_listed": listed.get(gs, np.nan),
+                "sigma_paper_fit": drft.tensile_strength_fit(float(gs)),
+                "sigma_paper_listed": listed.get(float(gs), np.nan),
             }
         )
     return pd.DataFrame(rows)

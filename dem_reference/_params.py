@@ -21,6 +21,8 @@ __all__ = [
     "Numerics",
     "ImpactSpec",
     "PlateSpec",
+    "plate_froude",
+    "QUASI_STATIC_FROUDE",
     "TensileSpec",
     "burns_time_step",
     "hertz_collision_time",
@@ -232,61 +234,97 @@ class ImpactSpec:
 
 @dataclass(frozen=True)
 class PlateSpec:
-    """Constant-speed drag of a vertical plate (paper's plate-drag test).
+    """Drag of a vertical plate through the bed, ramped up to a steady speed.
+
+    The plate starts at rest and accelerates uniformly to `speed` over `ramp` plate
+    heights of travel, then moves at `speed` to the end of `distance`; the steady window
+    (what `fit_plate` averages) starts one plate height after the ramp, so the start-up
+    transient (the compaction front ahead of a plate that starts at full speed) is excluded.
+    Quasi-static means a plate Froude number v / sqrt(g h) <= 0.05 (`plate_froude`).
 
     Attributes:
-        speed: plate speed along +x [m/s].
-        height: plate height (paper 25 mm) [m].
+        speed: steady plate speed along +x [m/s].
+        height: plate height h [m] (the paper's 25 mm does not fit three depths into this
+            bed; the default 10 mm does).
         top_depth: depth of the plate's top edge below the local surface [m].
-        distance: distance dragged [m].
+        distance: travel [m]; None: `ramp` + 3 heights.
+        ramp: travel over which the speed ramps up, in plate heights [-].
         x0: starting x of the plate, fraction of the bed width [-].
         particle_radius: radius of the discs that make the plate [m].
         samples: number of output rows [-].
     """
 
     speed: float
-    height: float = 0.025
+    height: float = 0.01
     top_depth: float = 2e-3
-    distance: float = 0.01
+    distance: float | None = None
+    ramp: float = 0.5
     x0: float = 0.3
     particle_radius: float = 0.5e-3
-    samples: int = 200
+    samples: int = 400
 
     def __post_init__(self) -> None:
         check_positive("speed", self.speed, "m/s")
         check_positive("height", self.height, "m")
         check_range("top_depth", self.top_depth, 0, math.inf, hi_open=True, unit="m")
-        check_positive("distance", self.distance, "m")
+        check_range("ramp", self.ramp, 0, math.inf, hi_open=True, unit="plate heights")
+        if self.distance is not None:
+            need = (self.ramp + 1.5) * self.height
+            check_range("distance", self.distance, need, math.inf, hi_open=True, unit="m")
+
+    @property
+    def travel(self) -> float:
+        """Total travel [m]."""
+        return (self.ramp + 3.0) * self.height if self.distance is None else self.distance
+
+    @property
+    def steady_from(self) -> float:
+        """Displacement from which the record counts as steady [m]."""
+        return (self.ramp + 1.0) * self.height
+
+
+def plate_froude(spec: PlateSpec, g: float) -> float:
+    """The plate Froude number v / sqrt(g h) [-]; quasi-static at or below 0.05."""
+    return spec.speed / math.sqrt(g * spec.height)
+
+
+#: Plate Froude number up to which a plate run counts as quasi-static [-].
+QUASI_STATIC_FROUDE = 0.05
 
 
 @dataclass(frozen=True)
 class TensileSpec:
-    """Tensile test: the top layer pulled up at constant speed, the bottom fixed.
+    """Tensile test: the top layer pulled up, the bottom fixed, the pull ramped up.
 
     The DMT pull-off acts only while grains overlap, so a bond fails within a fraction of
     a micrometre once its contact has unloaded; under Earth gravity the column's elastic
-    compression (about 1 um per contact, ~20 um over the layer) must be pulled out first.
-    The test pulls 200 um and samples every 10 steps, or the peak is averaged away.
+    compression (about 1 um per contact, ~20 um over the layer) is pulled out first. The
+    layer accelerates uniformly to `speed` over `ramp` of travel (a step in speed would
+    load every contact with the damping force at once). The mass-velocity damping
+    eta_n0 m_eff v_n is 8.8e-4 N per contact at 0.3 mm/s, above the gamma_s = 0.1 J/m^2
+    pull-off 4 pi gamma_s R (7.5e-4 N): the default is ten times slower, and the reference
+    checks the result at two speeds.
 
     Attributes:
-        speed: pulling speed [m/s] (paper 0.3 mm/s). Faster pulling is not harmless: the
-            mass-velocity damping eta_n0 m_eff v_n adds about 1.5e-2 N per contact at
-            5 mm/s, more than the pull-off 4 pi gamma_s R at gamma_s = 0.1 J/m^2 (7.5e-4 N).
+        speed: final pulling speed [m/s].
         layer: thickness of the pulled top layer (paper 38 mm) [m]; capped at half the
             bed depth.
         distance: pulling distance [m].
+        ramp: travel over which the speed ramps up [m].
         samples: most output rows; with fewer steps than this every step is written.
     """
 
-    speed: float = 3e-4
+    speed: float = 3e-5
     layer: float = 0.038
-    distance: float = 2e-4
+    distance: float = 6e-5
+    ramp: float = 5e-6
     samples: int = 40000
 
     def __post_init__(self) -> None:
         check_positive("speed", self.speed, "m/s")
         check_positive("layer", self.layer, "m")
         check_positive("distance", self.distance, "m")
+        check_range("ramp", self.ramp, 0, self.distance, hi_open=True, unit="m")
 
 
 def burns_time_step(r: float, material: GrainMaterial = PAPER_MATERIAL) -> float:

@@ -35,6 +35,7 @@ from ._params import (
     PlateSpec,
     TensileSpec,
     as_record,
+    plate_froude,
     stable_hash,
     time_step,
 )
@@ -1124,12 +1125,15 @@ def run_plate(
     root: Path | None = None,
     progress: Progress | None = None,
 ) -> Stage:
-    """Drag a vertical plate at constant speed through the parent bed.
+    """Drag a vertical plate through the parent bed: ramped start, then steady speed.
 
     The grains overlapping the plate are removed and replaced by a column of discs of
-    radius `spec.particle_radius` moved with `fix move`. Output `plate.csv`: `t` (s),
-    `displacement` (m), `depth_top`, `depth_bottom`, `depth_centroid` (m below the local
-    surface), `fx`, `fz` (contact force on the plate averaged over the interval, N).
+    radius `spec.particle_radius` (length L) moved by `fix move variable`: uniform
+    acceleration to `spec.speed` over `spec.ramp` heights, then constant speed. Output
+    `plate.csv`: `t` (s), `displacement` (m), `speed` (m/s), `steady` (the record from
+    one height after the ramp), `depth_top`, `depth_bottom`, `depth_centroid` (m below the
+    local surface), `fx`, `fz` (contact force on the plate averaged over the interval, N),
+    `stress_x` = -fx / (h L), `stress_z` = fz / (h L) (Pa, resistance positive).
     """
     g = parent.g
     gamma_s = parent.gamma_s
@@ -1147,10 +1151,13 @@ def run_plate(
     n_p = int(math.ceil(spec.height / rp)) + 1
     ys = np.linspace(bottom, top, n_p)
     dt = time_step(bed, numerics, max(spec.speed, math.sqrt(g * bed.r_mean)), gamma_s, g)
-    duration = spec.distance / spec.speed
+    ramp_d = spec.ramp * spec.height
+    t_ramp = 2 * ramp_d / spec.speed  # uniform acceleration from rest over ramp_d
+    duration = t_ramp + (spec.travel - ramp_d) / spec.speed
     total = D.steps(duration, dt)
     every = max(1, total // spec.samples)
     clear = bed.r_max + rp
+    v, tr = D.fmt(spec.speed), D.fmt(t_ramp)
 
     def build(path: Path) -> tuple[str, int]:
         create = [f"create_atoms 3 single {D.fmt(x0)} {D.fmt(y)} 0 units box" for y in ys]
@@ -1169,11 +1176,15 @@ def run_plate(
                 f"fix grav mobile gravity {D.fmt(g)} vector 0 -1 0",
                 "fix nve mobile nve/sphere disc",
                 f"timestep {D.fmt(dt)}",  # before `fix move`, which forbids changing it
-                f"fix mv plate move linear {D.fmt(spec.speed)} 0 0",
+                # The fix starts at step 0: its elapsed time is step * dt.
+                f"variable tp equal step*{D.fmt(dt)}",
+                f"variable px equal ternary(v_tp<{tr},0.5*{v}*v_tp*v_tp/{tr},{D.fmt(ramp_d)}+{v}*(v_tp-{tr}))",
+                f"variable pv equal ternary(v_tp<{tr},{v}*v_tp/{tr},{v})",
+                "fix mv plate move variable v_px NULL NULL v_pv NULL NULL",
                 "fix twod all enforce2d",
                 D.kinetic_energy_vars("mobile"),
                 "compute pf plate reduce sum fx fy",
-                f"fix avg all ave/time 1 {every} {every} c_pf[1] c_pf[2] file plate.txt",
+                f"fix avg all ave/time 1 {every} {every} c_pf[1] c_pf[2] v_px file plate.txt",
                 D.thermo(every * 10),
                 f"run {total}",
             ]
@@ -1183,19 +1194,33 @@ def run_plate(
     def finish(path: Path) -> dict:
         raw = np.loadtxt(path / "plate.txt", ndmin=2, comments="#")
         t = raw[:, 0] * dt
+        # Interval means: the displacement and speed at the interval's middle.
+        tm = t - 0.5 * every * dt
+        disp = np.where(tm < t_ramp, 0.5 * spec.speed * tm**2 / t_ramp, ramp_d + spec.speed * (tm - t_ramp))
+        area = spec.height * bed.length
         table = pd.DataFrame(
             {
                 "t": t,
-                "displacement": spec.speed * t,
+                "displacement": disp,
+                "speed": np.minimum(spec.speed, spec.speed * tm / t_ramp),
+                "steady": disp >= spec.steady_from,
                 "depth_top": spec.top_depth,
                 "depth_bottom": spec.top_depth + spec.height,
                 "depth_centroid": spec.top_depth + 0.5 * spec.height,
                 "fx": raw[:, 1],
                 "fz": raw[:, 2],
+                "stress_x": -raw[:, 1] / area,
+                "stress_z": raw[:, 2] / area,
             }
         )
         table.to_csv(path / "plate.csv", index=False, float_format="%.9g")
-        return {"dt": dt, "surface_height": surface, "rows": int(len(table))}
+        return {
+            "dt": dt,
+            "surface_height": surface,
+            "rows": int(len(table)),
+            "plate_froude": plate_froude(spec, g),
+            "steady_rows": int(table["steady"].sum()),
+        }
 
     record = {**_bed_record(bed, numerics), "parent": parent.key, "g": g, "gamma_s": gamma_s, "plate": spec}
     return _stage("plate", record, build, finish, numerics, root, progress)
@@ -1210,13 +1235,16 @@ def run_tensile(
     root: Path | None = None,
     progress: Progress | None = None,
 ) -> Stage:
-    """Pull the top layer of the parent bed up at constant speed, the bottom fixed.
+    """Pull the top layer of the parent bed up (ramped to `spec.speed`), the bottom fixed.
 
     Gravity acts only on the grains between the layers, so the recorded force on the pulled
-    layer is already net of its weight. Output `tensile.csv`: `t` (s), `displacement` (m),
-    `force` (downward pull of the bed on the layer, averaged over the interval, N),
-    `stress` (force over bed width times the nominal grain diameter 2 r_mean, Pa; the
-    paper's normalisation).
+    layer is net of its weight. Output `tensile.csv`: `t` (s), `displacement` (m),
+    `force` (downward pull of the bed on the layer, averaged over the interval, N; the
+    initial value is the weight of the grains below resting on it, negative),
+    `stress` = force / (W L) (Pa, the physical tensile stress across the bed width W),
+    `stress_paper` = force / (W 2 r_mean) (Pa, the paper's normalisation, which is the
+    physical stress only when L = 2 r_mean). `peak_stress` is the largest tensile
+    (positive) stress, NaN when the record never turns tensile (no cohesion measured).
     """
     g = parent.g
     gamma_s = parent.gamma_s
@@ -1225,8 +1253,10 @@ def run_tensile(
     layer = min(spec.layer, 0.5 * depth)
     cut = surface - layer
     dt = time_step(bed, numerics, max(spec.speed, math.sqrt(g * bed.r_mean)), gamma_s, g)
-    total = D.steps(spec.distance / spec.speed, dt)
+    t_ramp = 2 * spec.ramp / spec.speed
+    total = D.steps(t_ramp + (spec.distance - spec.ramp) / spec.speed, dt)
     every = max(1, total // spec.samples)
+    v, tr = D.fmt(spec.speed), D.fmt(t_ramp)
 
     def build(path: Path) -> tuple[str, int]:
         deck = "\n".join(
@@ -1240,7 +1270,10 @@ def run_tensile(
                 f"fix grav middle gravity {D.fmt(g)} vector 0 -1 0",
                 "fix nve middle nve/sphere disc",
                 f"timestep {D.fmt(dt)}",  # before `fix move`, which forbids changing it
-                f"fix mv top move linear 0 {D.fmt(spec.speed)} 0",
+                f"variable tp equal step*{D.fmt(dt)}",
+                f"variable py equal ternary(v_tp<{tr},0.5*{v}*v_tp*v_tp/{tr},{D.fmt(spec.ramp)}+{v}*(v_tp-{tr}))",
+                f"variable pv equal ternary(v_tp<{tr},{v}*v_tp/{tr},{v})",
+                "fix mv top move variable NULL v_py NULL NULL v_pv NULL",
                 "fix twod all enforce2d",
                 D.kinetic_energy_vars("middle"),
                 "compute tf top reduce sum fy",
@@ -1254,22 +1287,33 @@ def run_tensile(
     def finish(path: Path) -> dict:
         raw = np.loadtxt(path / "tensile.txt", ndmin=2, comments="#")
         t = raw[:, 0] * dt
+        tm = t - 0.5 * every * dt
+        disp = np.where(
+            tm < t_ramp, 0.5 * spec.speed * tm**2 / t_ramp, spec.ramp + spec.speed * (tm - t_ramp)
+        )
         force = -raw[:, 1]
         table = pd.DataFrame(
             {
                 "t": t,
-                "displacement": spec.speed * t,
+                "displacement": disp,
                 "force": force,
-                "stress": force / (bed.width * 2 * bed.r_mean),
+                "stress": force / (bed.width * bed.length),
+                "stress_paper": force / (bed.width * 2 * bed.r_mean),
             }
         )
         table.to_csv(path / "tensile.csv", index=False, float_format="%.9g")
+        peak = float(table["force"].max())
+        tensile = peak > 0
         return {
             "dt": dt,
             "layer": layer,
             "rows": int(len(table)),
-            "peak_force": float(table["force"].max()),
-            "peak_stress": float(table["stress"].max()),
+            "peak_force": peak if tensile else math.nan,
+            "peak_stress": peak / (bed.width * bed.length) if tensile else math.nan,
+            "peak_stress_paper": peak / (bed.width * 2 * bed.r_mean) if tensile else math.nan,
+            "peak_displacement": float(table["displacement"].iloc[int(table["force"].idxmax())]),
+            "initial_force": float(table["force"].iloc[0]),
+            "final_force": float(table["force"].iloc[-1]),
         }
 
     record = {**_bed_record(bed, numerics), "parent": parent.key, "g": g, "gamma_s": gamma_s, "tensile": spec}

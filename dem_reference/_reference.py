@@ -38,6 +38,7 @@ from drft._presets import (
 from ._engine import DemError, lammps_version
 from ._graph import StageCall, run_dask, run_serial
 from ._params import (
+    QUASI_STATIC_FROUDE,
     BedSpec,
     ImpactSpec,
     Numerics,
@@ -89,8 +90,9 @@ class ReferencePlan:
             similarity to these gravities, with E proportional to g, eta_n0 to sqrt(g).
         impactor_cohesion_control: gravities at which the first cohesive case also runs
             with a cohesionless disc-grain contact.
-        plates: (gravity, gamma_s [J/m^2], speeds [m/s], distance [m]) per series.
-        tensile: (gravity name, gamma_s [J/m^2]) of the tensile tests.
+        plates: (gravity, gamma_s [J/m^2], top depths [m], plate Froude numbers
+            v / sqrt(g h) [-]) per series of `PlateSpec` runs (default height 10 mm).
+        tensile: (gravity name, gamma_s [J/m^2], speed [m/s]) of the tensile tests.
         t_max: impact run length, in sqrt(a/g), at every gravity.
     """
 
@@ -103,21 +105,17 @@ class ReferencePlan:
     lengths: tuple[float | None, ...] = (None,)
     control_gravities: tuple[str, ...] = ("earth", "moon", "bennu")
     impactor_cohesion_control: tuple[str, ...] = ("earth",)
-    plates: tuple[tuple[str, float, tuple[float, ...], float], ...] = (
-        ("earth", 0.0, (0.02, 0.2, 0.5, 1.0), 0.01),
-        ("earth", 1.0, (0.02, 0.2, 0.5, 1.0), 0.01),
-        ("bennu", 0.0, (0.51e-3, 2.53e-3, 25.3e-3), 0.003),
-        ("bennu", 0.2, (0.51e-3, 2.53e-3, 25.3e-3), 0.003),
+    plates: tuple[tuple[str, float, tuple[float, ...], tuple[float, ...]], ...] = (
+        # alpha: quasi-static (plate Froude 0.05) at three depths; lambda: three faster
+        # speeds at the middle depth.
+        ("earth", 0.0, (2e-3, 7e-3, 12e-3), (QUASI_STATIC_FROUDE,)),
+        ("earth", 0.0, (7e-3,), (0.5, 1.0, 1.5)),
     )
     t_max: float = 5.0
-    tensile: tuple[tuple[str, float], ...] = (
-        ("earth", 0.0),  # cohesionless control: the noise floor of the protocol
-        ("earth", 0.1),
-        ("earth", 1.0),
-        ("earth", 10.0),
-        ("earth", 100.0),
-        ("bennu", 0.1),
-        ("bennu", 0.2),
+    tensile: tuple[tuple[str, float, float], ...] = (
+        # (gravity, gamma_s [J/m^2], pulling speed [m/s]); gamma_s 0 is the cohesionless
+        # control (it must give no tensile peak); two speeds check speed independence.
+        *(("earth", gs, v) for gs in (0.0, 0.1, 1.0, 10.0) for v in (3e-5, 1e-4)),
     )
 
     def gamma_s(self, gravity: str, bennu_gamma: float) -> float:
@@ -221,13 +219,13 @@ def _tasks(plan: ReferencePlan, r: _Graph) -> Iterator[tuple[str, StageCall]]:
         )
         return StageCall(run_impact, bed, (spec, plan.numerics, imp), {"keep_history": False})
 
-    def tensile(gravity: str, gs: float) -> StageCall:
-        return StageCall(run_tensile, r.bed(gravity, gs), (plan.bed, plan.numerics, TensileSpec()))
+    def tensile(gravity: str, gs: float, v: float) -> StageCall:
+        return StageCall(run_tensile, r.bed(gravity, gs), (plan.bed, plan.numerics, TensileSpec(speed=v)))
 
-    def plate(gravity: str, gs: float, v: float, dist: float) -> StageCall:
-        return StageCall(
-            run_plate, r.bed(gravity, gs), (plan.bed, plan.numerics, PlateSpec(speed=v, distance=dist))
-        )
+    def plate(gravity: str, gs: float, depth: float, fr: float) -> StageCall:
+        h = PlateSpec(speed=1.0).height
+        spec = PlateSpec(speed=fr * math.sqrt(GRAVITY[gravity] * h), top_depth=depth)
+        return StageCall(run_plate, r.bed(gravity, gs), (plan.bed, plan.numerics, spec))
 
     # Cheap and decisive first: the null control (every member costs like an Earth run) and
     # the Earth and Moon disagreement case; then the costlier Bond-matched Earth beds, the
@@ -256,24 +254,24 @@ def _tasks(plan: ReferencePlan, r: _Graph) -> Iterator[tuple[str, StageCall]]:
                     f"impact {gravity} bennu-gamma {gb} loc {loc0} L {length:g}",
                     impact(gravity, gb, loc0, length),
                 )
-    for gravity, gs in plan.tensile:
+    for gravity, gs, v in plan.tensile:
         if gravity != "bennu":
-            yield f"tensile {gravity} gamma {gs}", tensile(gravity, gs)
-    plates = [(gravity, gs, v, dist) for gravity, gs, speeds, dist in plan.plates for v in speeds]
-    for gravity, gs, v, dist in plates:
+            yield f"tensile {gravity} gamma {gs} v {v:g}", tensile(gravity, gs, v)
+    plates = [(gravity, gs, d, fr) for gravity, gs, depths, frs in plan.plates for d in depths for fr in frs]
+    for gravity, gs, d, fr in plates:
         if gravity != "bennu":
-            yield f"plate {gravity} gamma {gs} v {v}", plate(gravity, gs, v, dist)
+            yield f"plate {gravity} gamma {gs} depth {d:g} Fr {fr:g}", plate(gravity, gs, d, fr)
     for gb in (0.0, first):
         yield f"impact bennu bennu-gamma {gb} loc {loc0}", impact("bennu", gb, loc0)
     for gb in rest_gammas:
         for gravity in ("earth", "moon", "bennu"):
             yield f"impact {gravity} bennu-gamma {gb} loc {loc0}", impact(gravity, gb, loc0)
-    for gravity, gs in plan.tensile:
+    for gravity, gs, v in plan.tensile:
         if gravity == "bennu":
-            yield f"tensile {gravity} gamma {gs}", tensile(gravity, gs)
-    for gravity, gs, v, dist in plates:
+            yield f"tensile {gravity} gamma {gs} v {v:g}", tensile(gravity, gs, v)
+    for gravity, gs, d, fr in plates:
         if gravity == "bennu":
-            yield f"plate {gravity} gamma {gs} v {v}", plate(gravity, gs, v, dist)
+            yield f"plate {gravity} gamma {gs} depth {d:g} Fr {fr:g}", plate(gravity, gs, d, fr)
     for length in lengths:
         for gb in (0.0, first):
             yield f"impact bennu bennu-gamma {gb} loc {loc0} L {length:g}", impact("bennu", gb, loc0, length)
@@ -429,7 +427,11 @@ def export_reference(
                     "speed": spec["speed"],
                     "height": spec["height"],
                     "top_depth": spec["top_depth"],
-                    "distance": spec["distance"],
+                    "distance": float(t["displacement"].iloc[-1]),
+                    "ramp": spec["ramp"],
+                    "plate_froude": i["plate_froude"],
+                    "length": i["bed"]["length"],
+                    "steady_rows": i["steady_rows"],
                     "dt": i["dt"],
                     "rows": i["rows"],
                     "wall_s": i["wall_s"],
@@ -453,6 +455,9 @@ def export_reference(
                     "layer": i["layer"],
                     "peak_force": i["peak_force"],
                     "peak_stress": i["peak_stress"],
+                    "peak_stress_paper": i["peak_stress_paper"],
+                    "peak_displacement": i["peak_displacement"],
+                    "length": i["bed"]["length"],
                     "initial_force": float(t["force"].iloc[0]),
                     "final_force": float(t["force"].iloc[-1]),
                     "dt": i["dt"],

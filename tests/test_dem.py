@@ -73,15 +73,26 @@ def test_gravity_cohesion_impact_plate_tensile(tiny):
     assert traj["w"].iloc[0] == pytest.approx(w_expected, rel=1e-9)
     assert traj["z"].iloc[0] >= spec.radius + spec.release_gap - 1e-12
     assert traj["contacts"].max() > 0
-    plate = dem.run_plate(
-        earth, bed, num, dem.PlateSpec(speed=0.2, height=0.01, distance=0.002, samples=20), root=root
-    )
+    pspec = dem.PlateSpec(speed=0.2, height=0.004, samples=40)
+    plate = dem.run_plate(earth, bed, num, pspec, root=root)
     p = pd.read_csv(plate.path / "plate.csv")
     assert (p["fx"].mean()) < 0  # the bed resists the plate's +x motion
-    ten = dem.run_tensile(coh, bed, num, dem.TensileSpec(speed=0.01, distance=5e-6), root=root)
+    # Ramped start: the speed grows to its steady value; the steady window starts one
+    # height after the ramp; the stress is per plate area h L.
+    assert p["speed"].iloc[0] < 0.2 and p["speed"].iloc[-1] == pytest.approx(0.2)
+    assert p.loc[p["steady"], "displacement"].min() >= pspec.steady_from
+    assert p["displacement"].iloc[-1] == pytest.approx(pspec.travel, rel=0.05)
+    np.testing.assert_allclose(p["stress_x"], -p["fx"] / (pspec.height * bed.length))
+    assert plate.info["plate_froude"] == pytest.approx(0.2 / math.sqrt(9.81 * 0.004))
+    ten = dem.run_tensile(coh, bed, num, dem.TensileSpec(speed=0.01, distance=5e-6, ramp=1e-6), root=root)
     t = pd.read_csv(ten.path / "tensile.csv")
     # Cohesion holds the layer: the bed pulls it down (positive resistance) before the bonds fail.
     assert ten.info["peak_force"] > 0 and t["force"].iloc[0] < ten.info["peak_force"]
+    np.testing.assert_allclose(t["stress"], t["force"] / (bed.width * bed.length))
+    # The cohesionless control: no peak (NaN, never a compressive value exported as one) or at
+    # most the damping's noise floor, far below the cohesive bed's.
+    dry = dem.run_tensile(earth, bed, num, dem.TensileSpec(speed=0.01, distance=5e-6, ramp=1e-6), root=root)
+    assert math.isnan(dry.info["peak_stress"]) or 0 < dry.info["peak_stress"] < 0.1 * ten.info["peak_stress"]
 
 
 def test_lammps_error_becomes_dem_error_and_no_stage_looks_complete(tiny, tmp_path):

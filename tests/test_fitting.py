@@ -80,3 +80,79 @@ def test_a_run_without_records_is_named():
     short = pd.concat([recs[recs["run_id"] != "p2"], recs[recs["run_id"] == "p2"].head(5)])
     with pytest.raises(drft.ParameterError, match="records of run_id 'p2' = 4"):
         fit_plate(runs, short, rho_c=2000.0)
+
+
+def _depth_series(alpha, c0, lam, rho_c, depths, fast_speeds, g=9.81, height=0.01):
+    """Steady records of a ramped protocol: quasi-static runs at several depths, fast runs
+    at the middle depth, with a start-up transient that the `steady` flag excludes."""
+    runs, recs = [], []
+    v_qs = 0.05 * np.sqrt(g * height)
+    series = [(d, v_qs) for d in depths] + [(depths[len(depths) // 2], v) for v in fast_speeds]
+    for i, (d, v) in enumerate(series):
+        rid = f"r{i}"
+        runs.append(
+            {
+                "run_id": rid,
+                "speed": v,
+                "height": height,
+                "plate_froude": v / np.sqrt(g * height),
+                "length": 0.5,
+            }
+        )
+        n = 120
+        steady = np.arange(n) >= 40
+        sx = np.where(steady, c0 + alpha * d + lam * rho_c * v**2, 50 * (c0 + alpha * d + 1.0))
+        recs.append(
+            pd.DataFrame(
+                {
+                    "run_id": rid,
+                    "depth_centroid": d,
+                    "fx": -sx * height * 0.5,
+                    "fz": 0.0,
+                    "stress_x": sx,
+                    "stress_z": 0.0,
+                    "steady": steady,
+                }
+            )
+        )
+    return pd.DataFrame(runs), pd.concat(recs)
+
+
+def test_alpha_is_the_depth_slope_with_an_intercept_and_the_transient_is_excluded():
+    runs, recs = _depth_series(2.0e5, 350.0, 0.8, 2000.0, [0.007, 0.012, 0.017], [0.16, 0.31, 0.47])
+    fit = fit_plate(runs, recs, rho_c=2000.0)
+    assert fit["alpha_method"] == "depth slope"
+    # The quasi-static runs carry lambda rho v^2 = 0.8 * 2000 * 0.0157^2 = 0.39 Pa at every depth:
+    # it goes into the intercept, not the slope.
+    v_qs = 0.05 * np.sqrt(9.81 * 0.01)
+    assert fit["alpha_x"] == pytest.approx(2.0e5, rel=1e-9)
+    assert fit["c_x"] == pytest.approx(350.0 + 0.8 * 2000 * v_qs**2, rel=1e-9)
+    assert fit["lambda"] == pytest.approx(0.8 * (1 - v_qs**2 / 0.16**2), rel=0.2)
+    assert fit["qs_speed"] == pytest.approx(v_qs)
+
+
+def test_no_quasi_static_run_is_refused():
+    runs, recs = _depth_series(2.0e5, 0.0, 0.8, 2000.0, [0.007, 0.012], [0.3])
+    runs["plate_froude"] = runs["plate_froude"] + 0.1
+    with pytest.raises(drft.ParameterError, match="quasi-static"):
+        fit_plate(runs, recs, rho_c=2000.0)
+
+
+def test_tensile_table_joins_speeds_and_refuses_a_compressive_peak():
+    runs = pd.DataFrame(
+        {
+            "gravity": ["earth"] * 4,
+            "gamma_s": [0.0, 0.0, 1.0, 1.0],
+            "speed": [3e-5, 1e-4, 3e-5, 1e-4],
+            # The cohesionless control never turns tensile: no peak (NaN), never a negative one.
+            "peak_stress": [np.nan, np.nan, 40.0, 44.0],
+            "initial_force": [-1.0] * 4,
+            "final_force": [0.0, 0.0, 0.01, 0.02],
+        }
+    )
+    t = tensile_table(runs).set_index("gamma_s")
+    assert t.loc[0.0, "tensile"] == 0 and np.isnan(t.loc[0.0, "sigma_dem"])
+    assert t.loc[1.0, "sigma_dem"] == pytest.approx(42.0)
+    assert t.loc[1.0, "sigma_dem_err"] == pytest.approx(2.0)
+    assert bool(t.loc[1.0, "speed_independent"]) is True
+    assert t.loc[1.0, "runs"] == 2
