@@ -370,3 +370,198 @@ def arms_figure(diffs: pd.DataFrame, *, observable: str = "depth", ax=None):
     ax.legend(fontsize=8)
     fig.tight_layout()
     return fig
+
+
+def _scaled_after_contact(t: pd.DataFrame, a: float, g: float) -> pd.DataFrame:
+    """tau from first contact [sqrt(a/g)], x from first contact and z [a] of one DEM run."""
+    touch = np.flatnonzero(t["contacts"].to_numpy() > 0)
+    k = int(touch[0]) if len(touch) else 0
+    tu = math.sqrt(a / g)
+    return pd.DataFrame(
+        {
+            "tau": (t["t"].to_numpy()[k:] - t["t"].iloc[k]) / tu,
+            "x_a": (t["x"].to_numpy()[k:] - t["x"].iloc[k]) / a,
+            "z_a": t["z"].to_numpy()[k:] / a,
+        }
+    )
+
+
+def dem_bands(runs: pd.DataFrame, traj: pd.DataFrame, tau_max: float = 4.0, n: int = 201) -> pd.DataFrame:
+    """Ensemble band of the scaled depth z/a against tau (from first contact) per cell:
+    mean, 95 % t interval, min and max over the release points (a run that ended early
+    holds its last value, the disc at rest or gone)."""
+    grid = np.linspace(0.0, tau_max, n)
+    by_run = dict(tuple(traj.groupby("run_id")))
+    rows = []
+    for (arm, gravity, gb), c in runs.groupby(["arm", "gravity", "bennu_gamma_s"], sort=False):
+        curves = []
+        for _, r in c.iterrows():
+            s = _scaled_after_contact(by_run[r["run_id"]], float(r["radius"]), float(r["g"]))
+            curves.append(np.interp(grid, s["tau"], s["z_a"]))
+        z = np.array(curves)
+        for j, tau in enumerate(grid):
+            m, lo, hi = t_interval(z[:, j])
+            rows.append(
+                {
+                    "arm": arm,
+                    "gravity": gravity,
+                    "bennu_gamma_s": gb,
+                    "tau": tau,
+                    "z_mean": m,
+                    "z_lo": lo,
+                    "z_hi": hi,
+                    "z_min": float(z[:, j].min()),
+                    "z_max": float(z[:, j].max()),
+                    "n": len(z),
+                }
+            )
+    return pd.DataFrame(rows)
+
+
+def drft_three_ways(
+    cells: pd.DataFrame,
+    *,
+    plate_medium=None,
+    calibrated: dict | None = None,
+    froude: float = 5.5,
+    angle_deg: float = 20.0,
+) -> pd.DataFrame:
+    """DRFT at each (gravity, bennu_gamma_s) of `cells`: with the paper's default
+    coefficients, with alpha and lambda measured by plate drag in the arms' Earth bed
+    (`plate_medium`, a `drft.Medium`, alpha scaled with g as DRFT does), and with the
+    gradient-calibrated coefficients (`calibrated`: {(gravity, bennu_gamma_s): Medium}).
+    The cohesion of a Bond-matched cell is the paper's tensile fit at its Bennu gamma_s,
+    scaled with g (`compare.drft_cohesion`). Rows: coefficients, gravity, bennu_gamma_s,
+    tau (from contact) [sqrt(a/g)], x_a, z_a [a], outcome."""
+    import dataclasses
+
+    import drft
+
+    from .compare import drft_cohesion
+
+    rows = []
+    for (gravity, gb), _ in cells.groupby(["gravity", "bennu_gamma_s"], sort=False):
+        g = drft.GRAVITY[gravity]
+        c = 0.0 if gb == 0 else drft_cohesion(_bond_of(gb), g)
+        media = {"paper default": drft.Medium(cohesion=c)}
+        if plate_medium is not None:
+            media["plate drag, same bed"] = dataclasses.replace(plate_medium, cohesion=c)
+        if calibrated and (gravity, gb) in calibrated:
+            media["gradient-calibrated"] = calibrated[(gravity, gb)]
+        for name, medium in media.items():
+            tr = drft.simulate(
+                gravity=g,
+                speed=drft.speed_from_froude(froude, g),
+                angle_deg=angle_deg,
+                medium=medium,
+                start="contact",
+                settings=drft.SolverSettings(n_save=401, t_max=10.0),
+            )
+            a, tu = tr.radius, math.sqrt(tr.radius / g)
+            for ti, (x, z) in zip(tr.t, tr.state[:, :2], strict=True):
+                rows.append(
+                    {
+                        "coefficients": name,
+                        "gravity": gravity,
+                        "bennu_gamma_s": gb,
+                        "tau": float(ti / tu),
+                        "x_a": float((x - tr.state[0, 0]) / a),
+                        "z_a": float(z / a),
+                        "outcome": tr.outcome,
+                    }
+                )
+    return pd.DataFrame(rows)
+
+
+def _bond_of(bennu_gamma_s: float) -> float:
+    """The DEM Bond number rho g a^2 / gamma_s of a Bennu gamma_s [J/m^2] (L = 1 m)."""
+    import drft
+
+    return drft.GRAIN_DENSITY * drft.GRAVITY["bennu"] * drft.IMPACTOR_RADIUS**2 / bennu_gamma_s
+
+
+def arms_drft_figure(bands: pd.DataFrame, model: pd.DataFrame, *, arm: str = "A4", axes=None):
+    """DEM ensemble band (mean, 95 % interval, min-max) of z/a against tau for the Earth
+    member and `arm`'s other gravities, with the DRFT curves of `drft_three_ways`. One
+    panel per (gravity, Bond case). Returns the figure."""
+    import matplotlib.pyplot as plt
+
+    sel = bands[bands["arm"].isin(["earth", arm])]
+    keys = list(dict.fromkeys(zip(sel["gravity"], sel["bennu_gamma_s"], strict=True)))
+    if axes is None:
+        fig, axes = plt.subplots(1, max(1, len(keys)), figsize=(4.2 * max(1, len(keys)), 3.4), squeeze=False)
+        axes = axes[0]
+    else:
+        fig = np.atleast_1d(axes)[0].figure
+    for ax, (gravity, gb) in zip(np.atleast_1d(axes), keys, strict=False):
+        b = sel[(sel["gravity"] == gravity) & (sel["bennu_gamma_s"] == gb)]
+        ax.fill_between(
+            b["tau"], b["z_min"], b["z_max"], color="0.85", label=f"DEM min-max (n={b['n'].iloc[0]})"
+        )
+        ax.fill_between(b["tau"], b["z_lo"], b["z_hi"], color="0.55", alpha=0.6, label="DEM 95 % interval")
+        ax.plot(b["tau"], b["z_mean"], "k-", lw=1.2, label="DEM mean")
+        m = model[(model["gravity"] == gravity) & (model["bennu_gamma_s"] == gb)]
+        for k, (name, c) in enumerate(m.groupby("coefficients", sort=False)):
+            c = c[c["tau"] <= b["tau"].max()]
+            ax.plot(c["tau"], c["z_a"], ls=("--", "-.", ":")[k % 3], color=f"C{k}", label=f"DRFT {name}")
+        bo = "Bo = inf" if gb == 0 else f"Bennu gamma_s {gb:g} J/m^2"
+        ax.set_title(f"{gravity}, {bo}", fontsize=9)
+        ax.set_xlabel("tau = t / sqrt(a/g) from contact [-]")
+        ax.set_ylabel("z / a (centre above the surface) [-]")
+    np.atleast_1d(axes)[0].legend(fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
+def plate_medium(fit: dict, g: float, packing: float):
+    """The DRFT `Medium` whose alpha and lambda are a plate-drag fit's (`fitting.fit_plate`
+    at gravity g [m/s^2], in a bed of this packing fraction): zeta = alpha_x at Earth over
+    li2013's vertical-plate shape, so DRFT's alpha = zeta (g / 9.81) x shape reproduces it."""
+    import drft
+
+    zeta = fit["alpha_x"] / (g / drft.EARTH_GRAVITY * drft.li2013_plate_drag_generic())
+    return drft.Medium(packing=packing, lam=float(fit["lambda"]), zeta=float(zeta))
+
+
+def arms_study(ref: dict, *, plate_fits: dict | None = None, calibration: pd.DataFrame | None = None) -> dict:
+    """Everything the report's section "why the DEM does not collapse" shows, from the
+    bundled arms export (`ref["arm_runs"]`, `ref["arm_trajectories"]`): observables, cell
+    summaries, paired differences, the factorial analysis, the verdict, the DEM bands and
+    DRFT three ways (paper default; alpha, lambda from the Earth Bo = inf plate series of
+    `plate_fits`; the per-gravity gradient calibration of `calibration` at Bo = inf).
+    Empty dict when nothing is bundled."""
+    import drft
+
+    runs, traj = ref.get("arm_runs", pd.DataFrame()), ref.get("arm_trajectories", pd.DataFrame())
+    if runs.empty:
+        return {}
+    obs = arm_observables(runs, traj)
+    cells = cell_summary(obs)
+    diffs = paired_differences(obs)
+    anova = factorial_anova(obs)
+    bands = dem_bands(runs, traj)
+    medium = None
+    fit = (plate_fits or {}).get("earth, gamma_s = 0 J/m^2")
+    if fit is not None and np.isfinite(fit["lambda"]):
+        beds = ref.get("beds", pd.DataFrame())
+        earth = beds[(beds.get("gravity") == "earth") & (beds.get("gamma_s") == 0)] if len(beds) else beds
+        packing = float(earth["packing_fraction"].iloc[0]) if len(earth) else drft.PACKING_FRACTION
+        medium = plate_medium(fit, drft.EARTH_GRAVITY, packing)
+    calibrated = {}
+    if calibration is not None and len(calibration):
+        for _, r in calibration[np.isinf(calibration["bond_dem"])].iterrows():
+            if r["fit"] in drft.GRAVITY:
+                calibrated[(r["fit"], 0.0)] = drft.Medium(lam=float(r["lambda"]), zeta=float(r["zeta_earth"]))
+    sel = runs[runs["arm"].isin(["earth", "A4"])]
+    model = drft_three_ways(sel, plate_medium=medium, calibrated=calibrated)
+    return {
+        "obs": obs,
+        "cells": cells,
+        "diffs": diffs,
+        "anova": anova,
+        "verdict": arms_verdict(diffs, anova),
+        "bands": bands,
+        "model": model,
+        "plate_medium": medium,
+        "missing": ref.get("arm_provenance", {}).get("missing", []),
+    }

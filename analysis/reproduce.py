@@ -108,7 +108,8 @@ class Study:
         map_critical: the DEM maps against DRFT on their grid (empty without maps).
         dem_cells, dem_line_fits: the paper's map protocol on the DEM maps (outcome fractions
         per cell over its impact locations, `analysis.dem_maps`) and the separation lines
-        fitted to their majority outcomes.
+        fitted to their majority outcomes. arms: the arms experiment
+        (`dem_arms.arms_study`; empty without a bundled arms export).
         plate_fits: {label: `fit_plate` result}. alpha_lambda: the paper's table against
         ours. tensile: DEM tensile tests. calibration: per-gravity and joint fits (empty
         when quick or without DEM impacts). wall_s: compute time [s].
@@ -135,6 +136,7 @@ class Study:
     calibration: pd.DataFrame = field(default_factory=pd.DataFrame)
     dem_cells: pd.DataFrame = field(default_factory=pd.DataFrame)
     dem_line_fits: pd.DataFrame = field(default_factory=pd.DataFrame)
+    arms: dict = field(default_factory=dict)
     wall_s: float = 0.0
 
 
@@ -155,7 +157,7 @@ def compute_study(
     Raises:
         drft.ParameterError: `data_dir` is not a readable DEM reference folder.
     """
-    from . import compare, figures, fitting, scaling
+    from . import compare, dem_arms, figures, fitting, scaling
 
     t0 = time.time()
     ref = dem.load_reference(data_dir or dem.DATA_DIR)
@@ -242,8 +244,13 @@ def compute_study(
             columns=["gravity", "gamma_s", "sigma_dem", "sigma_paper_fit", "sigma_paper_listed"]
         )
     )
+    arms = {}
+    if len(ref.get("arm_runs", [])):
+        log(f"arms experiment ({len(ref['arm_runs'])} DEM impacts)")
+        arms = dem_arms.arms_study(ref, plate_fits=plate_fits, calibration=cal)
     return Study(
         quick=quick,
+        arms=arms,
         scaling=rep,
         contours=contours,
         maps=maps,
@@ -716,6 +723,7 @@ def render_report(study: Study, claims: pd.DataFrame, out: Path, *, fmt: str = "
         "| 6 restitution | 0.66 | " + _restitution_text() + " |",
         "| 7 bed | 6900 grains, 133 r x 70 r | 6900 discs of 1.2 mm fill ~200 r at 133 r wide |",
     ]
+    md += _arms_section(study, out, fmt)
     md += ["", f"Compute time: {study.wall_s:.0f} s."]
     return write_text(out / "report.md", "\n".join(md) + "\n")
 
@@ -872,3 +880,97 @@ def _calibration_section(cal: pd.DataFrame, out: Path) -> list[str]:
         "",
         _md_table(ver) if len(ver) else "(a single gravity only: no joint fit)",
     ]
+
+
+def _arms_section(study: Study, out: Path, fmt: str) -> list[str]:
+    from . import dem_arms
+
+    md = ["", "## 8. Why the DEM does not collapse", ""]
+    a = study.arms
+    if not a:
+        return md + ["No arms experiment is bundled (`drft dem arms` computes it)."]
+    obs_units = {
+        "bennu_gamma_s": "J/m^2",
+        "location": "- (fraction of the bed width)",
+        **dem_arms.OBSERVABLES,
+        **dem_arms.DIAGNOSTICS,
+        "pi_e": "- (E* / (rho g L))",
+        "pi_eta": "- (eta_n0 sqrt(a/g))",
+    }
+    write_csv(out / "arm_impacts.csv", a["obs"], obs_units)
+    write_csv(out / "arm_cells.csv", a["cells"], {"bennu_gamma_s": "J/m^2"})
+    write_csv(
+        out / "arm_differences.csv",
+        a["diffs"],
+        {"bennu_gamma_s": "J/m^2", "mean_difference": "unit of the observable", "earth_spread": "same"},
+    )
+    write_csv(out / "arm_anova.csv", a["anova"], {"bennu_gamma_s": "J/m^2"})
+    write_csv(out / "arm_bands.csv", a["bands"], {"tau": "sqrt(a/g)", "z_mean": "a"})
+    write_csv(out / "arm_drft.csv", a["model"], {"tau": "sqrt(a/g)", "x_a": "a", "z_a": "a"})
+    for name in ("depth", "runout"):
+        save_figure(
+            dem_arms.arms_figure(a["diffs"], observable=name), out / f"arm_differences_{name}.{fmt}", dpi=130
+        )
+    save_figure(dem_arms.arms_drft_figure(a["bands"], a["model"]), out / f"arm_drft.{fmt}", dpi=130)
+    cells = a["cells"]
+    show = [
+        "arm",
+        "gravity",
+        "bennu_gamma_s",
+        "n",
+        "depth",
+        "depth_lo",
+        "depth_hi",
+        "runout",
+        "runout_lo",
+        "runout_hi",
+        "frac_full-stop",
+        "frac_roll-out",
+        "frac_ricochet",
+        "force_peak",
+        "bonds_broken",
+        "dissipated",
+        "bed_ke",
+        "beds_at_rest",
+    ]
+    diffs = a["diffs"]
+    md += [
+        "Fr 5.5, 20 deg, the same Earth bed for every arm; each arm is an ensemble of release points "
+        "at Earth and at another gravity, impact by impact at the same points (`dem_reference.ARMS`: A0 the "
+        "null control, A1 E at the paper's value, A2 eta_n0 at the paper's value, A12 both, A3 the paper's "
+        "gravity ramps and relaxation, A4 the paper). Every number below is a mean over release points with "
+        "its 95 % interval; differences are paired (same release point) and tested with an exact sign-flip "
+        "test. Tables: `arm_impacts.csv` (per impact, with the exact diagnostics: contacts broken, peak disc "
+        "force, energy dissipated, bed kinetic energy), `arm_cells.csv`, `arm_differences.csv`, "
+        "`arm_anova.csv`.",
+        "",
+        _md_table(cells[[c for c in show if c in cells.columns]], ".3g"),
+        "",
+        f"Between-gravity differences (`arm_differences_depth.{fmt}`, `arm_differences_runout.{fmt}`):",
+        "",
+        _md_table(diffs[diffs["observable"].isin(["depth", "runout", "outcome_changed"])], ".3g"),
+        "",
+    ]
+    if len(a["anova"]):
+        md += [
+            "Two-factor analysis (E, eta_n0) of the paired differences (A0, A1, A2, A12):",
+            "",
+            _md_table(a["anova"], ".3g"),
+            "",
+        ]
+    md += ["Verdict, from these numbers:", ""] + [f"- {line}" for line in a["verdict"]]
+    md += [
+        "",
+        f"DEM against DRFT (`arm_drft.{fmt}`, `arm_drft.csv`, `arm_bands.csv`): the DEM ensemble band of the "
+        "Earth member and of the paper's arm (A4) with DRFT three ways: the paper's default coefficients, "
+        "alpha and lambda measured by plate drag in the arms' Earth bed (section 5; DRFT scales alpha with g), "
+        "and the gradient calibration of section 4 (full study only).",
+    ]
+    if a["missing"]:
+        md += [
+            "",
+            f"Arm impacts not yet computed ({len(a['missing'])}): "
+            + "; ".join(a["missing"][:6])
+            + (" ..." if len(a["missing"]) > 6 else ""),
+        ]
+    return md
