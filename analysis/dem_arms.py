@@ -298,6 +298,7 @@ def arms_verdict(diffs: pd.DataFrame, anova: pd.DataFrame, alpha: float = 0.05) 
     out = []
     if diffs.empty:
         return ["No arm has both members computed yet."]
+    out.append(paper_verdict(diffs, alpha=alpha))
     for (gravity, gb), c in diffs.groupby(["gravity", "bennu_gamma_s"], sort=False):
         bo = "Bo = inf" if gb == 0 else f"Bennu gamma_s {gb:g} J/m^2 (Bond-matched)"
         for obs_name in ("depth", "runout"):
@@ -335,6 +336,66 @@ def arms_verdict(diffs: pd.DataFrame, anova: pd.DataFrame, alpha: float = 0.05) 
                     + "."
                 )
     return out
+
+
+def _differs(diffs: pd.DataFrame, arm: str, gb: float, gravity: str, alpha: float) -> bool | None:
+    """Whether `arm` shows a between-gravity difference in depth or run-out (sign-flip
+    p < alpha, Bonferroni over the two); None when the cell is missing."""
+    c = diffs[
+        (diffs["arm"] == arm)
+        & (diffs["bennu_gamma_s"] == gb)
+        & (diffs["gravity"] == gravity)
+        & diffs["observable"].isin(["depth", "runout"])
+    ]
+    if c.empty or c["p_sign_flip"].isna().all():
+        return None
+    return bool((c["p_sign_flip"] < alpha / 2).any())
+
+
+def paper_verdict(diffs: pd.DataFrame, gravity: str = "moon", alpha: float = 0.05) -> str:
+    """A plain verdict on the paper's explanation ("Bond-scaled DEM trajectories do not
+    collapse across gravity because of cohesion"), from the paired differences of the
+    paper's arm (A4) and the null arm (A0) with and without cohesion at `gravity`."""
+    coh = sorted(g for g in diffs["bennu_gamma_s"].unique() if g > 0)
+    if not coh:
+        return "No Bond-matched cell yet: the paper's explanation cannot be tested."
+    gb = coh[0]
+    a4c, a4d = _differs(diffs, "A4", gb, gravity, alpha), _differs(diffs, "A4", 0.0, gravity, alpha)
+    a0c = _differs(diffs, "A0", gb, gravity, alpha)
+    if a4c is None:
+        return f"The paper's arm at the Bond-matched case ({gravity}) is not computed yet: no verdict."
+    head = f"Paper's explanation (non-collapse from cohesion), {gravity} against Earth, Bennu gamma_s {gb:g} J/m^2: "
+    if not a4c:
+        return head + (
+            "not supported at this ensemble size: with the paper's own setup the between-gravity "
+            "difference in depth and run-out is within the scatter of the release points"
+            + (
+                ""
+                if a4d is None
+                else (", as it is without cohesion" if not a4d else ", while without cohesion it is not")
+            )
+            + "; one impact per gravity (the paper's figure) cannot separate the two."
+        )
+    if a4d:
+        return (
+            head
+            + "not specific to cohesion: the paper's setup differs between gravities without cohesion too."
+        )
+    if a0c is None:
+        return (
+            head
+            + "the paper's setup differs only with cohesion; the null arm at that Bond number is not computed yet."
+        )
+    if a0c:
+        return (
+            head
+            + "cohesion with every other group scaled (the null arm) already differs: chaos or a hidden dimensional constant."
+        )
+    return head + (
+        "supported in part: the paper's setup differs with cohesion and not without, but the null arm at "
+        "the same Bond number collapses, so the cause is cohesion acting through the groups the paper does "
+        "not scale (Pi_E, Pi_eta, the preparation), not cohesion as such."
+    )
 
 
 def arms_figure(diffs: pd.DataFrame, *, observable: str = "depth", ax=None):

@@ -55,6 +55,7 @@ from ._pipeline import (
     cache_root,
     change_gravity,
     lookup_only,
+    relax_bed,
     run_impact,
     run_plate,
     run_tensile,
@@ -146,8 +147,12 @@ class _Graph:
         key = (gravity, 0.0, length)
         if key not in self._beds:
             p, bed = self.plan, self.spec(length)
-            if gravity == "earth":
+            if gravity == "earth" and length is None:
                 call = StageCall(settle_bed, None, (bed, p.numerics), {"g": GRAVITY["earth"]})
+            elif gravity == "earth":
+                # Another L: the same grains and packing, re-equilibrated under the new masses
+                # (a fresh pour would change the bed as well as L, and cost ~10x more).
+                call = StageCall(relax_bed, self.base("earth"), (bed, p.numerics))
             else:
                 call = StageCall(
                     change_gravity, self.base("earth", length), (bed, p.numerics), {"g": GRAVITY[gravity]}

@@ -172,3 +172,25 @@ def test_factorial_anova_partitions_the_variance_and_finds_the_factor():
     assert d.loc["E", "ss"] == pytest.approx(ss_between, rel=1e-10)
     verdict = dem_arms.arms_verdict(dem_arms.paired_differences(obs), an)
     assert any("E carries it" in line for line in verdict)
+
+
+def _diff_rows(p: dict) -> pd.DataFrame:
+    rows = []
+    for (arm, gb), pval in p.items():
+        for obs in ("depth", "runout"):
+            rows.append(
+                {"arm": arm, "gravity": "moon", "bennu_gamma_s": gb, "observable": obs, "p_sign_flip": pval}
+            )
+    return pd.DataFrame(rows)
+
+
+def test_paper_verdict_reads_the_arms():
+    v = dem_arms.paper_verdict(_diff_rows({("A4", 0.1): 0.004, ("A4", 0.0): 0.6, ("A0", 0.1): 0.7}))
+    assert "supported in part" in v
+    v = dem_arms.paper_verdict(_diff_rows({("A4", 0.1): 0.3, ("A4", 0.0): 0.6, ("A0", 0.1): 0.7}))
+    assert v.startswith("Paper's explanation") and "not supported" in v
+    v = dem_arms.paper_verdict(_diff_rows({("A4", 0.1): 0.004, ("A4", 0.0): 0.004}))
+    assert "not specific to cohesion" in v
+    assert "not computed" in dem_arms.paper_verdict(_diff_rows({("A0", 0.1): 0.5}))
+    # Bonferroni over depth and run-out: p = 0.04 is not enough for either.
+    assert "not supported" in dem_arms.paper_verdict(_diff_rows({("A4", 0.1): 0.04, ("A4", 0.0): 0.6}))
