@@ -417,7 +417,8 @@ def _summary(args) -> int:
         )
     print(
         f"plates: {summary['plates']} runs; tensile tests: {summary['tensile_tests']}; "
-        f"DEM map impacts: {summary['map_impacts']} ({len(summary['map_missing'])} more in the map plans)"
+        f"DEM map impacts: {summary['map_impacts']} ({len(summary['map_missing'])} more in the map plans); "
+        f"arm impacts: {summary['arm_impacts']} ({len(summary['arm_missing'])} more in the arms plan)"
     )
     rest = ", ".join(f"{e:.3f} at {v} m/s" for v, e in summary["restitution"].items())
     print(

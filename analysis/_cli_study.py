@@ -66,7 +66,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         "records",
         type=Path,
         metavar="RECORDS",
-        help="plate records CSV (run_id, depth_centroid [m], fx, fz [N/m])",
+        help="plate records CSV (run_id, depth_centroid [m], fx, fz [N]; optional stress_x, stress_z [Pa], steady)",
     )
     rho_c = drft.Medium().critical_density
     pl.add_argument(

@@ -262,6 +262,8 @@ def reference_summary(
         "tensile_tests": int(len(ref["tensile_runs"])),
         "map_impacts": int(len(ref["map_runs"])),
         "map_missing": ref["map_provenance"].get("missing", []),
+        "arm_impacts": int(len(ref["arm_runs"])),
+        "arm_missing": ref["arm_provenance"].get("missing", []),
         "restitution": restitution,
         "restitution_paper": 0.66,
         "missing": prov.get("missing", []),

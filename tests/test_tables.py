@@ -77,7 +77,7 @@ def test_a_nan_speed_in_a_file_names_the_file_row_and_column(tmp_path):
         ("runs", "height", 0.0, "a finite number > 0 m"),
         ("runs", "speed", -0.1, "a finite number > 0 m/s"),
         ("runs", "speed", np.inf, "a finite number > 0 m/s"),
-        ("records", "fx", np.nan, "a finite number N/m"),
+        ("records", "fx", np.nan, "a finite number N"),
         ("records", "depth_centroid", 0.0, "a finite number > 0 m"),
     ],
 )
