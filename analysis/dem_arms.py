@@ -40,7 +40,7 @@ DIAGNOSTICS = {
     "bonds_broken": "- (grain-grain contacts at release absent at the end)",
     "bonds_formed": "- (grain-grain contacts at the end absent at release)",
     "force_peak": "m_disc g (largest contact force on the disc over every step)",
-    "dissipated": "- (mechanical energy lost over the run / disc kinetic energy at impact)",
+    "dissipated": "- (mechanical energy lost over the run / disc kinetic energy at release)",
     "bed_ke": "m g r_mean (bed kinetic energy per grain before the impact)",
 }
 
@@ -77,7 +77,8 @@ def arm_observables(runs: pd.DataFrame, traj: pd.DataFrame) -> pd.DataFrame:
         else:
             frac, runout = 0.0, math.nan
         m_disc = float(r["disc_mass"])
-        ke_disc = 0.5 * m_disc * float(r["speed"]) ** 2
+        # At release: the DEM keeps the paper's 2 cm free fall, 20 % more than (1/2) m v^2 here.
+        ke_disc = 0.5 * m_disc * (float(r["u0"]) ** 2 + float(r["w0"]) ** 2)
         rows.append(
             {
                 "run_id": r["run_id"],

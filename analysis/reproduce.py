@@ -208,11 +208,14 @@ def compute_study(
         rows.append(
             {
                 "gravity": grav,
-                "gamma_s": gs,
+                "gamma_s": float(gs),
                 "alpha_x_N_cm3": f["alpha_x"] / 1e6,
                 "alpha_x_err": f["alpha_x_err"] / 1e6,
                 "alpha_z_N_cm3": f["alpha_z"] / 1e6,
                 "alpha_z_err": f["alpha_z_err"] / 1e6,
+                "c_x_Pa": f.get("c_x", 0.0),
+                "c_x_err": f.get("c_x_err", 0.0),
+                "alpha_method": f.get("alpha_method", ""),
                 "lambda": f["lambda"],
                 "lambda_err": f["lambda_err"],
                 "zeta_li2013_N_m3": f["zeta_li2013"],
@@ -231,6 +234,9 @@ def compute_study(
             "alpha_x_err",
             "alpha_z_N_cm3",
             "alpha_z_err",
+            "c_x_Pa",
+            "c_x_err",
+            "alpha_method",
             "lambda",
             "lambda_err",
             "zeta_li2013_N_m3",
@@ -533,7 +539,8 @@ def render_report(study: Study, claims: pd.DataFrame, out: Path, *, fmt: str = "
         "",
         "## 3. Behaviour maps, separation lines, critical angle",
         "",
-        "DRFT maps (cohesion c = sigma(gamma_s) by the paper's tensile fit) in the paper's colours with the "
+        "DRFT maps (cohesion c = sigma(gamma_s) by the paper's tensile fit; the paper's own behaviour maps, Fig. "
+        "behavemap, are DEM maps, which section 4 compares below) in the paper's colours with the "
         f"published lines and lines fitted to each map (`behaviour_maps.{fmt}`). Outcome counts:",
         "",
         _md_table(counts),
@@ -659,6 +666,8 @@ def render_report(study: Study, claims: pd.DataFrame, out: Path, *, fmt: str = "
             "paper_alpha_x": "N/cm^3",
             "paper_alpha_z": "N/cm^3",
             "zeta_li2013_N_m3": "N/m^3",
+            "c_x_Pa": "Pa",
+            "c_x_err": "Pa",
         },
     )
     if study.plate_fits:
@@ -669,9 +678,13 @@ def render_report(study: Study, claims: pd.DataFrame, out: Path, *, fmt: str = "
         "",
         "## 5. alpha and lambda from plate drag (Table alpha_lambda)",
         "",
-        "Quasi-static alpha (F/A over centroid depth) and lambda ((F/A - alpha z)/(rho_c v^2)) from the bundled "
-        f"plate runs (`plate_fits.{fmt}`, `plate_fits.csv`), next to the paper's table (empty where the plate runs "
-        "are not yet bundled):",
+        "Plate drag with a ramped start and a steady window (from one plate height after the ramp), the plate "
+        "10 mm high, stress F/(h L): alpha_x is the slope of the steady stress over the centroid depth of "
+        "quasi-static runs (plate Froude number v/sqrt(g h) <= 0.05) at three depths, with an intercept; lambda "
+        "is (F/A - alpha z - intercept)/(rho_c v^2) of faster runs at the middle depth "
+        f"(`plate_fits.{fmt}`, `plate_fits.csv`), next to the paper's table (empty where the plate runs "
+        "are not yet bundled). The paper's Bennu 'quasi-static' run was at plate Froude number 0.41, so its "
+        "Bennu alpha is not a quasi-static measurement:",
         "",
         _md_table(table),
     ]
@@ -688,7 +701,15 @@ def render_report(study: Study, claims: pd.DataFrame, out: Path, *, fmt: str = "
     write_csv(
         out / "sigma_gamma.csv",
         tt,
-        {"gamma_s": "J/m^2", "sigma_dem": "Pa", "sigma_paper_fit": "Pa", "sigma_paper_listed": "Pa"},
+        {
+            "gamma_s": "J/m^2",
+            "speeds": "m/s",
+            "sigma_dem": "Pa",
+            "sigma_dem_err": "Pa",
+            "sigma_dem_paper": "Pa",
+            "sigma_paper_fit": "Pa",
+            "sigma_paper_listed": "Pa",
+        },
     )
     _sigma_figure(tt, out / f"sigma_gamma.{fmt}")
     md += [
@@ -699,7 +720,9 @@ def render_report(study: Study, claims: pd.DataFrame, out: Path, *, fmt: str = "
         "",
         _md_table(listed),
         "",
-        "DEM tensile tests of the bundled reference (peak force over width x 2 r_mean):",
+        "DEM tensile tests of the bundled reference (pull ramped up; `sigma_dem` = peak F/(W L), the physical "
+        "stress, `sigma_dem_paper` = peak F/(W 2 r_mean), the paper's normalisation; runs at two speeds joined, "
+        "`sigma_dem_err` half their range; the cohesionless control must have no tensile peak):",
         "",
         _md_table(tt) if len(tt) else "(none bundled yet)",
     ]
@@ -745,8 +768,13 @@ def _sigma_figure(tt: pd.DataFrame, path: Path) -> None:
     ax.loglog(gs, [drft.tensile_strength_fit(g) for g in gs], "k-", label="paper fit")
     ax.loglog(drft.PAPER_GAMMA_S[1:], drft.PAPER_SIGMA_LISTED[1:], "ks", mfc="none", label="paper listed")
     for grav, m in tt.groupby("gravity") if len(tt) else []:
-        ok = m["sigma_dem"] > 0
-        ax.loglog(m["gamma_s"][ok], m["sigma_dem"][ok], "o", label=f"DEM {grav}")
+        ok = (m["sigma_dem"] > 0) & (m["gamma_s"] > 0)
+        err = m["sigma_dem_err"][ok].fillna(0.0) if "sigma_dem_err" in m else None
+        ax.errorbar(m["gamma_s"][ok], m["sigma_dem"][ok], yerr=err, fmt="o", label=f"DEM {grav}, F/(W L)")
+        if "sigma_dem_paper" in m:
+            ax.plot(m["gamma_s"][ok], m["sigma_dem_paper"][ok], "^", mfc="none", label=f"DEM {grav}, F/(W 2 r)")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
     ax.set_xlabel("gamma_s [J/m^2]")
     ax.set_ylabel("sigma [Pa]")
     ax.legend(fontsize=8)
