@@ -40,6 +40,7 @@ DIAGNOSTICS = {
     "bonds_broken": "- (grain-grain contacts at release absent at the end)",
     "bonds_formed": "- (grain-grain contacts at the end absent at release)",
     "force_peak": "m_disc g (largest contact force on the disc over every step)",
+    "overlap_bound": "r_mean (Hertz overlap of one disc-grain contact carrying the peak force: an upper bound)",
     "dissipated": "- (mechanical energy lost over the run / disc kinetic energy at release)",
     "bed_ke": "m g r_mean (bed kinetic energy per grain before the impact)",
 }
@@ -77,6 +78,7 @@ def arm_observables(runs: pd.DataFrame, traj: pd.DataFrame) -> pd.DataFrame:
         else:
             frac, runout = 0.0, math.nan
         m_disc = float(r["disc_mass"])
+        r_mean = float(r["r_mean_over_a"]) * a
         # At release: the DEM keeps the paper's 2 cm free fall, 20 % more than (1/2) m v^2 here.
         ke_disc = 0.5 * m_disc * (float(r["u0"]) ** 2 + float(r["w0"]) ** 2)
         rows.append(
@@ -94,6 +96,10 @@ def arm_observables(runs: pd.DataFrame, traj: pd.DataFrame) -> pd.DataFrame:
                 "bonds_broken": int(r["contacts_broken"]),
                 "bonds_formed": int(r["contacts_formed"]),
                 "force_peak": float(r["disc_force_peak"]) / (m_disc * g),
+                "overlap_bound": _hertz_overlap(
+                    float(r["disc_force_peak"]), float(r["youngs_modulus"]), a, r_mean
+                )
+                / r_mean,
                 "dissipated": float(r["energy_dissipated"]) / ke_disc,
                 "bed_ke": float(r["bed_ke_ratio"]),
                 "bed_at_rest": bool(r["bed_at_rest"]),
@@ -102,6 +108,16 @@ def arm_observables(runs: pd.DataFrame, traj: pd.DataFrame) -> pd.DataFrame:
             }
         )
     return pd.DataFrame(rows)
+
+
+def _hertz_overlap(force: float, youngs_modulus: float, a: float, r: float) -> float:
+    """Overlap [m] of one Hertz contact between the disc (radius a) and a grain of radius
+    r that carries `force` [N]: F = (4/3) E* sqrt(R) delta^(3/2), E* = E / (2 (1 - nu^2))."""
+    from drft._presets import PAPER_MATERIAL
+
+    e_star = youngs_modulus / (2 * (1 - PAPER_MATERIAL.poisson**2))
+    r_eff = a * r / (a + r)
+    return (3 * force / (4 * e_star * math.sqrt(r_eff))) ** (2 / 3)
 
 
 def t_interval(values: np.ndarray, level: float = 0.95) -> tuple[float, float, float]:
