@@ -445,7 +445,9 @@ def _arms(args) -> int:
     if not args.export_only:
         with _client(args) as client:
             failures = dem.run_arms(plan, root=cache, client=client, only=only, log=_log)
-    prov = dem.export_arms(plan, root=cache, out=out or dem.ARMS_DIR, command=_command(args))
+    prov = dem.export_arms(
+        plan, root=cache, out=out or dem.ARMS_DIR, command=_command(args), replace=args.replace
+    )
     print(f"exported {prov['impacts']} arm impacts to {out or dem.ARMS_DIR}; {len(prov['missing'])} missing")
     if failures:
         raise FailedComputation(f"{len(failures)} stages failed: " + "; ".join(failures))

@@ -772,7 +772,9 @@ def _sigma_figure(tt: pd.DataFrame, path: Path) -> None:
         err = m["sigma_dem_err"][ok].fillna(0.0) if "sigma_dem_err" in m else None
         ax.errorbar(m["gamma_s"][ok], m["sigma_dem"][ok], yerr=err, fmt="o", label=f"DEM {grav}, F/(W L)")
         if "sigma_dem_paper" in m:
-            ax.plot(m["gamma_s"][ok], m["sigma_dem_paper"][ok], "^", mfc="none", label=f"DEM {grav}, F/(W 2 r)")
+            ax.plot(
+                m["gamma_s"][ok], m["sigma_dem_paper"][ok], "^", mfc="none", label=f"DEM {grav}, F/(W 2 r)"
+            )
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("gamma_s [J/m^2]")

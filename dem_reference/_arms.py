@@ -297,13 +297,17 @@ def export_arms(
     root: Path | None = None,
     out: Path = ARMS_DIR,
     command: str = "drft dem arms",
+    replace: bool = False,
 ) -> dict:
     """Write the completed impacts of `plan` to `out` (`arm_runs.csv`, `arm_beds.csv`,
     `arm_trajectories.csv`, `provenance.json`), whole or not at all; return the provenance.
 
     Nothing is computed; stages not in the cache are listed under `missing`.
+
+    Raises:
+        DemError: `out` holds arm runs the cache does not and `replace` is False.
     """
-    from ._reference import impact_record, machine_record, stage_groups, swap_folder
+    from ._reference import guard_bundled, impact_record, machine_record, stage_groups, swap_folder
 
     root = Path(root) if root is not None else cache_root()
     rows, traj, missing, memo = [], [], [], {}
@@ -366,6 +370,8 @@ def export_arms(
                 }
             )
     out = Path(out)
+    if not replace:
+        guard_bundled(out, ["arm_runs"], {r["run_id"] for r in rows}, root)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
     try:

@@ -377,8 +377,11 @@ def export_reference(
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
     (tmp / "decks").mkdir()
-    if (out / "maps").is_dir():  # the DEM maps are exported on their own (`export_map`): keep them
-        shutil.copytree(out / "maps", tmp / "maps")
+    # The DEM maps and the arms experiment are exported on their own (`export_map`,
+    # `export_arms`): keep them.
+    for sub in ("maps", "arms"):
+        if (out / sub).is_dir():
+            shutil.copytree(out / sub, tmp / sub)
     beds = {st.key: st for st in memo.values() if isinstance(st, Stage) and st.kind in BED_KINDS}
     bed_rows = []
     for st in beds.values():

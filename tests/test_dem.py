@@ -346,7 +346,7 @@ def test_map_plan_rejects_bad_input():
         dem.MapPlan(keep_every=0)
 
 
-def test_export_reference_refuses_to_drop_bundled_runs_and_keeps_maps(tiny, tmp_path):
+def test_export_reference_refuses_to_drop_bundled_runs_and_keeps_maps_and_arms(tiny, tmp_path):
     root, bed, num, earth = tiny
     plan = dem.ReferencePlan(bed=bed, numerics=num, tensile=())
     out = tmp_path / "data"
@@ -354,6 +354,8 @@ def test_export_reference_refuses_to_drop_bundled_runs_and_keeps_maps(tiny, tmp_
     pd.DataFrame({"run_id": ["impact-0123456789abcdef"]}).to_csv(out / "impact_runs.csv", index=False)
     (out / "maps").mkdir()
     (out / "maps" / "map_runs.csv").write_text("run_id\nimpact-x\n")
+    (out / "arms").mkdir()
+    (out / "arms" / "arm_runs.csv").write_text("run_id\nimpact-y\n")
     with pytest.raises(dem.DemError, match="would drop 1 bundled runs"):
         dem.export_reference(plan, root=root, out=out)
     assert (out / "impact_runs.csv").read_text().startswith("run_id")  # untouched
@@ -362,6 +364,7 @@ def test_export_reference_refuses_to_drop_bundled_runs_and_keeps_maps(tiny, tmp_
     # The tiny bed is too shallow for the plan's plates: listed with the reason, not fatal.
     assert any(m.startswith("plate earth") and "below the mobile bed" in m for m in prov["missing"])
     assert (out / "maps" / "map_runs.csv").read_text() == "run_id\nimpact-x\n"
+    assert (out / "arms" / "arm_runs.csv").read_text() == "run_id\nimpact-y\n"
     assert earth.key in set(pd.read_csv(out / "beds.csv")["bed_id"])
 
 

@@ -80,6 +80,9 @@ def test_arms_run_export_and_the_null_arm_collapses(tiny_arms):
     runs = pd.read_csv(out / "arm_runs.csv")
     assert len(runs) == len(plan.locations) * (1 + len(plan.cells))
     json.loads((out / "provenance.json").read_text())  # strict JSON
+    # Another cache lacks these runs: exporting from it would drop them.
+    with pytest.raises(dem.DemError, match="would drop"):
+        dem.export_arms(plan, root=out.parent / "empty-cache", out=out)
     traj = pd.read_csv(out / "arm_trajectories.csv")
     obs = dem_arms.arm_observables(runs, traj)
     assert set(obs["arm"]) == {"earth", "A0", "A1", "A2", "A4"}
