@@ -311,7 +311,8 @@ def factorial_anova(obs: pd.DataFrame) -> pd.DataFrame:
 
 def arms_verdict(diffs: pd.DataFrame, anova: pd.DataFrame, alpha: float = 0.05) -> list[str]:
     """Plain statements from `paired_differences` and `factorial_anova` (depth and
-    run-out are the observables the paper's trajectories show)."""
+    run-out are the observables the paper's trajectories show; a difference counts at
+    sign-flip p < alpha / 2, Bonferroni over the two)."""
     out = []
     if diffs.empty:
         return ["No arm has both members computed yet."]
@@ -322,10 +323,21 @@ def arms_verdict(diffs: pd.DataFrame, anova: pd.DataFrame, alpha: float = 0.05) 
             sel = c[c["observable"] == obs_name]
             parts = []
             for _, r in sel.iterrows():
-                sig = "differs" if r["p_sign_flip"] < alpha else "no detectable difference"
+                if r["n"] < 2:
+                    parts.append(f"{r['arm']} {r['mean_difference']:+.2f} a (n = {r['n']}, no interval)")
+                    continue
+                # The same Bonferroni correction over depth and run-out as `paper_verdict`.
+                pv = r["p_sign_flip"]
+                sig = (
+                    "differs"
+                    if pv < alpha / 2
+                    else f"suggestive, above the corrected {alpha / 2:g}"
+                    if pv < alpha
+                    else "no detectable difference"
+                )
                 parts.append(
                     f"{r['arm']} {r['mean_difference']:+.2f} [{r['ci_lo']:+.2f}, {r['ci_hi']:+.2f}] a "
-                    f"(p {r['p_sign_flip']:.2g}, {sig})"
+                    f"(n = {r['n']}, p {r['p_sign_flip']:.2g}, {sig})"
                 )
             if parts:
                 out.append(f"{gravity} vs Earth, {bo}, {obs_name}: " + "; ".join(parts) + ".")
