@@ -653,5 +653,6 @@ def arms_study(ref: dict, *, plate_fits: dict | None = None, calibration: pd.Dat
         "bands": bands,
         "model": model,
         "plate_medium": medium,
+        "beds": ref.get("arm_beds", pd.DataFrame()),
         "missing": ref.get("arm_provenance", {}).get("missing", []),
     }

@@ -988,6 +988,16 @@ def _arms_section(study: Study, out: Path, fmt: str) -> list[str]:
             _md_table(a["anova"], ".3g"),
             "",
         ]
+    beds = a.get("beds", pd.DataFrame())
+    if len(beds):
+        cols = [c for c in ("stage", "g", "gamma_s", "packing_fraction", "ke_ratio", "at_rest") if c in beds]
+        md += [
+            "The arms' beds (a bed relaxed under a stiffer cohesive law can dilate: compare its packing "
+            "with the Earth bed's before reading an A1 or A12 difference as stiffness alone):",
+            "",
+            _md_table(beds[cols], ".4g"),
+            "",
+        ]
     md += ["Verdict, from these numbers:", ""] + [f"- {line}" for line in a["verdict"]]
     md += [
         "",
