@@ -993,7 +993,7 @@ def run_impact(
         return deck, total
 
     def finish(path: Path) -> dict:
-        extra = _diagnostics_read(path, grains, n_disc, a) if diagnostics else {}
+        extra = _diagnostics_read(path, grains) if diagnostics else {}
         snap = np.loadtxt(path / "snap.txt", ndmin=2, comments="#")
         avg = np.loadtxt(path / "avg.txt", ndmin=2, comments="#")
         s = pd.DataFrame(snap, columns=["step", "t", "x", "z", "u", "w", "omega"])
@@ -1096,7 +1096,7 @@ def _contact_pairs(path: Path, grains: set[int]) -> set[tuple[int, int]]:
     return pairs
 
 
-def _diagnostics_read(path: Path, grains: pd.DataFrame, n_disc: int, a: float) -> dict:
+def _diagnostics_read(path: Path, grains: pd.DataFrame) -> dict:
     ids = set(grains["id"].astype(int))
     before = _contact_pairs(path / "contacts_start.txt", ids)
     after = _contact_pairs(path / "contacts_end.txt", ids)
