@@ -532,7 +532,7 @@ def drft_three_ways(
     rows = []
     for (gravity, gb), _ in cells.groupby(["gravity", "bennu_gamma_s"], sort=False):
         g = drft.GRAVITY[gravity]
-        c = 0.0 if gb == 0 else drft_cohesion(_bond_of(gb), g)
+        c = 0.0 if gb == 0 else drft_cohesion(drft.bond(gb, drft.GRAVITY["bennu"]), g)
         media = {"paper default": drft.Medium(cohesion=c)}
         if plate_medium is not None:
             media["plate drag, same bed"] = dataclasses.replace(plate_medium, cohesion=c)
@@ -561,13 +561,6 @@ def drft_three_ways(
                     }
                 )
     return pd.DataFrame(rows)
-
-
-def _bond_of(bennu_gamma_s: float) -> float:
-    """The DEM Bond number rho g a^2 / gamma_s of a Bennu gamma_s [J/m^2] (L = 1 m)."""
-    import drft
-
-    return drft.GRAIN_DENSITY * drft.GRAVITY["bennu"] * drft.IMPACTOR_RADIUS**2 / bennu_gamma_s
 
 
 def arms_drft_figure(bands: pd.DataFrame, model: pd.DataFrame, *, arm: str = "A4", axes=None):

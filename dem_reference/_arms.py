@@ -39,7 +39,7 @@ from drft._errors import ParameterError
 from drft._presets import GRAVITY, speed_from_froude
 
 from ._engine import DemError, lammps_version
-from ._graph import StageCall, run_dask, run_serial
+from ._graph import StageCall, run_calls, run_serial
 from ._params import BedSpec, ImpactSpec, Numerics, as_record
 from ._pipeline import (
     Stage,
@@ -274,21 +274,7 @@ def run_arms(
     log: Callable[[str], None] = print,
 ) -> list[str]:
     """Compute every stage of `plan` not in the cache; return the failures (resumable)."""
-    calls = arm_tasks(plan, only)
-    if client is not None:
-        return run_dask(calls, client, root=root, log=log)[1]
-    memo: dict = {}
-    failures = []
-    for k, (label, call) in enumerate(calls, 1):
-        t0 = time.time()
-        try:
-            st = run_serial(call, memo, root)
-        except DemError as exc:
-            failures.append(f"{label}: {exc}")
-            log(f"[{k}/{len(calls)}] FAILED {label}: {exc}")
-            continue
-        log(f"[{k}/{len(calls)}] done {label} [{st.key}] in {time.time() - t0:.0f} s")
-    return failures
+    return run_calls(arm_tasks(plan, only), root=root, client=client, log=log)
 
 
 def export_arms(

@@ -28,7 +28,16 @@ from ._engine import DemError
 from ._params import as_record, stable_hash
 from ._pipeline import Stage, StageMissing, cache_root
 
-__all__ = ["StageCall", "execute", "run_serial", "run_dask", "make_client", "jobqueue_cluster", "SCHEDULERS"]
+__all__ = [
+    "StageCall",
+    "execute",
+    "run_serial",
+    "run_dask",
+    "run_calls",
+    "make_client",
+    "jobqueue_cluster",
+    "SCHEDULERS",
+]
 
 #: `--scheduler` values besides a `tcp://host:port` address.
 SCHEDULERS = ("serial", "local", "slurm", "pbs")
@@ -169,6 +178,39 @@ def run_dask(
             f"ETA {eta / 60:.1f} min"
         )
     return stages, failures
+
+
+def run_calls(
+    calls: Sequence[tuple[str, StageCall]],
+    *,
+    root: Path | None = None,
+    client=None,
+    progress: Progress | None = None,
+    log: Callable[[str], None] = print,
+) -> list[str]:
+    """Execute labelled calls (`run_dask` with a `client`, else `run_serial` one after
+    another, logging each with an ETA); return the failures (`label: message`), never
+    stopping at one. Every plan's `run_*` goes through here."""
+    if client is not None:
+        return run_dask(calls, client, root=root, log=log)[1]
+    memo: dict[str, Any] = {}
+    failures = []
+    start, computed = time.time(), 0
+    for i, (label, call) in enumerate(calls, 1):
+        t0 = time.time()
+        try:
+            st = run_serial(call, memo, root, progress)
+        except DemError as exc:
+            failures.append(f"{label}: {exc}")
+            log(f"[{i}/{len(calls)}] FAILED {label}: {exc}")
+            continue
+        took = time.time() - t0
+        computed += took > 1.0  # found in the cache: no time
+        eta = (time.time() - start) / max(computed, 1) * (len(calls) - i) if computed else 0.0
+        log(
+            f"[{i}/{len(calls)}] done {label} [{st.kind} {st.key}] in {took:.0f} s, ETA {eta / 60:.0f} min (at most)"
+        )
+    return failures
 
 
 def make_client(

@@ -11,7 +11,6 @@ from __future__ import annotations
 import json
 import math
 import tempfile
-import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,7 +23,7 @@ from drft._presets import GRAVITY, PAPER_GAMMA_S, froude_scaled_speed
 from drft._sweep import PAPER_ANGLES, PAPER_SPEEDS
 
 from ._engine import DemError
-from ._graph import StageCall, run_dask, run_serial
+from ._graph import StageCall, run_calls, run_serial
 from ._params import ImpactSpec, as_record
 from ._pipeline import StageMissing, _read_stage_record, cache_root, impact_time_step, lookup_only, run_impact
 from ._reference import (
@@ -187,25 +186,7 @@ def run_map(
     listed, not turned into an outcome. With a Dask `client` (`make_client`) the impacts
     and their beds run as Dask tasks with their dependencies.
     """
-    calls = map_calls(plans)
-    if client is not None:
-        return run_dask(calls, client, root=root, log=log)[1]
-    memo: dict = {}
-    failures = []
-    start, computed = time.time(), 0
-    for i, (label, call) in enumerate(calls, 1):
-        t0 = time.time()
-        try:
-            st = run_serial(call, memo, root, progress)
-        except DemError as exc:
-            failures.append(f"{label}: {exc}")
-            log(f"FAILED {label}: {exc}")
-            continue
-        took = time.time() - t0
-        computed += took > 1.0  # found in the cache: no time
-        eta = (time.time() - start) / max(computed, 1) * (len(calls) - i) if computed else 0.0
-        log(f"[{i}/{len(calls)}] done {label} [{st.key}] in {took:.0f} s, ETA {eta / 60:.0f} min (at most)")
-    return failures
+    return run_calls(map_calls(plans), root=root, client=client, progress=progress, log=log)
 
 
 def export_map(

@@ -36,7 +36,7 @@ from drft._presets import (
 )
 
 from ._engine import DemError, lammps_version
-from ._graph import StageCall, run_dask, run_serial
+from ._graph import StageCall, run_calls, run_serial
 from ._params import (
     QUASI_STATIC_FROUDE,
     BedSpec,
@@ -303,7 +303,6 @@ def run_reference(
     root: Path | None = None,
     progress: Progress | None = None,
     log: Callable[[str], None] = print,
-    keep_going: bool = True,
     client=None,
     only: tuple[str, ...] | None = None,
 ) -> list[str]:
@@ -314,25 +313,7 @@ def run_reference(
     `only`: just the tasks whose label starts with one of these prefixes (e.g.
     `("control",)` for the null control, `("impact earth",)`), with the beds they need.
     """
-    calls = plan_tasks(plan, only)
-    if client is not None:
-        return run_dask(calls, client, root=root, log=log)[1]
-    memo: dict = {}
-    failures = []
-    for label, call in calls:
-        t0 = time.time()
-        try:
-            st = run_serial(call, memo, root, progress)
-        except DemError as exc:
-            failures.append(f"{label}: {exc}")
-            log(f"FAILED {label}: {exc}")
-            if not keep_going:
-                raise
-            continue
-        log(
-            f"done {label} [{st.kind} {st.key}] in {time.time() - t0:.0f} s (stage wall {st.info['wall_s']:.0f} s)"
-        )
-    return failures
+    return run_calls(plan_tasks(plan, only), root=root, client=client, progress=progress, log=log)
 
 
 def export_reference(
