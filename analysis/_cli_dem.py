@@ -148,7 +148,16 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         help="why the DEM does not collapse: the arms experiment (resumable; hours)",
         description="Compute the arms experiment (one-factor-at-a-time arms A0-A4 and A12, each an "
         "ensemble of release points at Earth and another gravity from the same bed; "
-        "dem_reference.ARM_PLAN) and export it to the bundled arms folder.",
+        "dem_reference.ARM_PLANS: the main series, a second bed seed, L = 2 r_mean, the stiffness arms "
+        "with E reached gradually) and export it "
+        "to the bundled arms folder.",
+    )
+    a.add_argument(
+        "--series",
+        nargs="+",
+        default=None,
+        metavar="NAME",
+        help="just these series of dem_reference.ARM_PLANS (main, seed2, L2r, Eramp); default: all",
     )
     a.add_argument(
         "--only",
@@ -434,21 +443,32 @@ def _summary(args) -> int:
 
 def _arms(args) -> int:
     import dem_reference as dem
+    from drft import ParameterError
 
     _check_scheduler(args)
     out, cache = _check_paths(args)
-    plan = dataclasses.replace(
-        dem.ARM_PLAN, numerics=dataclasses.replace(dem.ARM_PLAN.numerics, ranks=args.ranks)
-    )
+    plans = [
+        dataclasses.replace(p, numerics=dataclasses.replace(p.numerics, ranks=args.ranks))
+        for p in dem.ARM_PLANS
+    ]
+    names = [p.name for p in plans]
+    if args.series and not set(args.series) <= set(names):
+        raise ParameterError(
+            "--series", args.series, f"series of dem_reference.ARM_PLANS: {', '.join(names)}"
+        )
     only = tuple(args.only) if args.only else None
+    series = tuple(args.series) if args.series else None
     failures = []
     if not args.export_only:
         with _client(args) as client:
-            failures = dem.run_arms(plan, root=cache, client=client, only=only, log=_log)
+            failures = dem.run_arms(plans, root=cache, client=client, only=only, series=series, log=_log)
     prov = dem.export_arms(
-        plan, root=cache, out=out or dem.ARMS_DIR, command=_command(args), replace=args.replace
+        plans, root=cache, out=out or dem.ARMS_DIR, command=_command(args), replace=args.replace
     )
-    print(f"exported {prov['impacts']} arm impacts to {out or dem.ARMS_DIR}; {len(prov['missing'])} missing")
+    print(
+        f"exported {prov['impacts']} arm impacts and {prov['plates']} plate runs to {out or dem.ARMS_DIR}; "
+        f"{len(prov['missing'])} missing"
+    )
     if failures:
         raise FailedComputation(f"{len(failures)} stages failed: " + "; ".join(failures))
     return 0

@@ -51,7 +51,8 @@ FACTORIAL = {"A0": (False, False), "A1": (True, False), "A2": (False, True), "A1
 
 def arm_observables(runs: pd.DataFrame, traj: pd.DataFrame) -> pd.DataFrame:
     """Per impact of the arms export: outcome and scaled observables (`OBSERVABLES`,
-    `DIAGNOSTICS`), with `arm`, `gravity`, `bennu_gamma_s` [J/m^2], `location` [-].
+    `DIAGNOSTICS`), with `series` (the bed: `main`, or a replication such as `seed2`,
+    `L2r`), `arm`, `gravity`, `bennu_gamma_s` [J/m^2], `location` [-].
 
     The Earth member shared by every arm has `arm` "earth". Trajectory rows are the DEM's
     fixed output interval (0.01 sqrt(a/g)); the contact fraction counts an interval as in
@@ -84,6 +85,7 @@ def arm_observables(runs: pd.DataFrame, traj: pd.DataFrame) -> pd.DataFrame:
         rows.append(
             {
                 "run_id": r["run_id"],
+                "series": r.get("series", "main"),
                 "arm": r["arm"],
                 "gravity": r["gravity"],
                 "bennu_gamma_s": float(r["bennu_gamma_s"]),
@@ -149,11 +151,11 @@ def wilson_interval(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
 
 
 def cell_summary(obs: pd.DataFrame) -> pd.DataFrame:
-    """Per cell (arm, gravity, bennu_gamma_s): n, mean and 95 % interval of every
+    """Per cell (series, arm, gravity, bennu_gamma_s): n, mean and 95 % interval of every
     observable and diagnostic, and outcome fractions with Wilson intervals."""
     rows = []
-    for (arm, gravity, gb), c in obs.groupby(["arm", "gravity", "bennu_gamma_s"], sort=False):
-        row = {"arm": arm, "gravity": gravity, "bennu_gamma_s": gb, "n": len(c)}
+    for (series, arm, gravity, gb), c in _with_series(obs).groupby(CELL, sort=False):
+        row = {"series": series, "arm": arm, "gravity": gravity, "bennu_gamma_s": gb, "n": len(c)}
         for col in (*OBSERVABLES, *DIAGNOSTICS):
             m, lo, hi = t_interval(c[col].to_numpy())
             row |= {col: m, f"{col}_lo": lo, f"{col}_hi": hi}
@@ -181,24 +183,57 @@ def _sign_flip_p(d: np.ndarray) -> float:
     return float(np.mean(means >= observed - 1e-12 * max(observed, 1e-300)))
 
 
-def _pairs(obs: pd.DataFrame) -> pd.DataFrame:
-    """Each non-Earth impact with its Earth twin (same Bond case and release point)."""
+def _pairs(obs: pd.DataFrame, pool: dict[str, tuple[str, ...]] | None = None) -> pd.DataFrame:
+    """Each non-Earth impact with its Earth twin (same series, Bond case and release
+    point); with `pool`, also the pairs of several series under one name (a cell is pooled
+    only where every pooled series has it)."""
+    obs = _with_series(obs)
     earth = obs[obs["arm"] == "earth"]
     other = obs[obs["arm"] != "earth"]
-    return other.merge(earth, on=["bennu_gamma_s", "location"], suffixes=("", "_earth"))
+    pairs = other.merge(earth, on=["series", "bennu_gamma_s", "location"], suffixes=("", "_earth"))
+    pooled = []
+    for name, members in (pool or {}).items():
+        sel = pairs[pairs["series"].isin(members)]
+        for _, c in sel.groupby(["arm", "gravity", "bennu_gamma_s"], sort=False):
+            if set(c["series"]) == set(members):
+                pooled.append(c.assign(series=name))
+    return pd.concat([pairs, *pooled], ignore_index=True) if pooled else pairs
 
 
-def paired_differences(obs: pd.DataFrame) -> pd.DataFrame:
-    """Per arm, gravity, Bond case and observable: the mean paired difference
+#: The series of `dem_reference.ARM_PLANS` (and the pool), in words.
+SERIES_TEXT = {
+    "main": "main bed",
+    "seed2": "second bed seed",
+    "L2r": "L = 2 r_mean",
+    "Eramp": "paper's E reached in 20 steps",
+    "main+seed2": "both seeds pooled",
+}
+
+
+def _with_series(df: pd.DataFrame) -> pd.DataFrame:
+    # Tables from before the replications have one series, the main bed.
+    return df if "series" in df.columns else df.assign(series="main")
+
+
+#: Cells of the experiment: (series, arm, gravity, Bennu gamma_s).
+CELL = ["series", "arm", "gravity", "bennu_gamma_s"]
+
+#: Replications pooled for the paired tests: the two bed seeds at L = 1 m.
+POOLS = {"main+seed2": ("main", "seed2")}
+
+
+def paired_differences(obs: pd.DataFrame, pool: dict[str, tuple[str, ...]] | None = None) -> pd.DataFrame:
+    """Per series, arm, gravity, Bond case and observable: the mean paired difference
     d = X(g) - X(Earth) with its 95 % t interval, the paired t-test and exact sign-flip
     p-values, the Earth spread (sample standard deviation across release points) and
     their ratio; for the outcome, the fraction of release points whose outcome changed
-    (Wilson interval)."""
+    (Wilson interval). `pool` (default `POOLS`): series whose pairs are also tested
+    together, under the pool's name (more pairs, the bed-to-bed scatter included)."""
     from scipy import stats
 
-    pairs = _pairs(obs)
+    pairs = _pairs(obs, POOLS if pool is None else pool)
     rows = []
-    for (arm, gravity, gb), c in pairs.groupby(["arm", "gravity", "bennu_gamma_s"], sort=False):
+    for (series, arm, gravity, gb), c in pairs.groupby(CELL, sort=False):
         for col in OBSERVABLES:
             d = (c[col] - c[f"{col}_earth"]).to_numpy(dtype=float)
             d = d[np.isfinite(d)]
@@ -209,6 +244,7 @@ def paired_differences(obs: pd.DataFrame) -> pd.DataFrame:
             p_t = float(stats.ttest_1samp(d, 0.0).pvalue) if len(d) > 1 and np.ptp(d) > 0 else math.nan
             rows.append(
                 {
+                    "series": series,
                     "arm": arm,
                     "gravity": gravity,
                     "bennu_gamma_s": gb,
@@ -227,6 +263,7 @@ def paired_differences(obs: pd.DataFrame) -> pd.DataFrame:
         lo, hi = wilson_interval(changed, len(c))
         rows.append(
             {
+                "series": series,
                 "arm": arm,
                 "gravity": gravity,
                 "bennu_gamma_s": gb,
@@ -248,16 +285,17 @@ def factorial_anova(obs: pd.DataFrame) -> pd.DataFrame:
     """Two-way ANOVA of the paired differences over the (E, eta_n0) design of arms A0,
     A1, A2, A12, per gravity, Bond case and observable.
 
-    Rows: factor (`E`, `eta`, `E x eta`, `residual`), sum of squares, degrees of freedom,
+    Per series (the design is run on the main bed). Rows: factor (`E`, `eta`, `E x eta`,
+    `residual`), sum of squares, degrees of freedom,
     F, p and partial eta^2. Computed only where all four cells have the same number
     (>= 2) of pairs (a balanced design, so the sums of squares are unique).
     """
     from scipy import stats
 
-    pairs = _pairs(obs)
+    pairs = _pairs(obs, {})
     pairs = pairs[pairs["arm"].isin(FACTORIAL)]
     rows = []
-    for (gravity, gb), c in pairs.groupby(["gravity", "bennu_gamma_s"], sort=False):
+    for (series, gravity, gb), c in pairs.groupby(["series", "gravity", "bennu_gamma_s"], sort=False):
         for col in OBSERVABLES:
             cells = {}
             for arm in FACTORIAL:
@@ -282,6 +320,7 @@ def factorial_anova(obs: pd.DataFrame) -> pd.DataFrame:
                 f = ss / ms_res if ms_res > 0 else math.inf
                 rows.append(
                     {
+                        "series": series,
                         "gravity": gravity,
                         "bennu_gamma_s": gb,
                         "observable": col,
@@ -295,6 +334,7 @@ def factorial_anova(obs: pd.DataFrame) -> pd.DataFrame:
                 )
             rows.append(
                 {
+                    "series": series,
                     "gravity": gravity,
                     "bennu_gamma_s": gb,
                     "observable": col,
@@ -317,8 +357,10 @@ def arms_verdict(diffs: pd.DataFrame, anova: pd.DataFrame, alpha: float = 0.05) 
     if diffs.empty:
         return ["No arm has both members computed yet."]
     out.append(paper_verdict(diffs, alpha=alpha))
-    for (gravity, gb), c in diffs.groupby(["gravity", "bennu_gamma_s"], sort=False):
+    diffs, anova = _with_series(diffs), _with_series(anova) if len(anova) else anova
+    for (series, gravity, gb), c in diffs.groupby(["series", "gravity", "bennu_gamma_s"], sort=False):
         bo = "Bo = inf" if gb == 0 else f"Bennu gamma_s {gb:g} J/m^2 (Bond-matched)"
+        bed = "" if series == "main" else f" [{SERIES_TEXT.get(series, series)}]"
         for obs_name in ("depth", "runout"):
             sel = c[c["observable"] == obs_name]
             parts = []
@@ -340,10 +382,10 @@ def arms_verdict(diffs: pd.DataFrame, anova: pd.DataFrame, alpha: float = 0.05) 
                     f"(n = {r['n']}, p {r['p_sign_flip']:.2g}, {sig})"
                 )
             if parts:
-                out.append(f"{gravity} vs Earth, {bo}, {obs_name}: " + "; ".join(parts) + ".")
+                out.append(f"{gravity} vs Earth, {bo}{bed}, {obs_name}: " + "; ".join(parts) + ".")
     if not anova.empty:
-        for (gravity, gb, obs_name), c in anova.groupby(
-            ["gravity", "bennu_gamma_s", "observable"], sort=False
+        for (_, gravity, gb, obs_name), c in anova.groupby(
+            ["series", "gravity", "bennu_gamma_s", "observable"], sort=False
         ):
             if obs_name not in ("depth", "runout"):
                 continue
@@ -367,11 +409,46 @@ def arms_verdict(diffs: pd.DataFrame, anova: pd.DataFrame, alpha: float = 0.05) 
     return out
 
 
-def _differs(diffs: pd.DataFrame, arm: str, gb: float, gravity: str, alpha: float) -> bool | None:
+def divergence_verdict(div: pd.DataFrame, threshold: float = 1e-2) -> list[str]:
+    """One statement per Bond case on how fast the null control's twins part
+    (`null_divergence`): the median tau at which they are `threshold` a apart."""
+    out = []
+    col = f"tau_{threshold:g}"
+    if div.empty or col not in div:
+        return out
+    for gb, c in div.groupby("bennu_gamma_s", sort=True):
+        bo = "Bo = inf" if gb == 0 else f"Bennu gamma_s {gb:g} J/m^2"
+        parted = c[col].notna()
+        text = (
+            f"Null control ({bo}): twins that run the same scaled equations part from round-off to "
+            f"{threshold:g} a in {int(parted.sum())} of {len(c)} pairs"
+        )
+        if parted.any():
+            text += f", at a median tau = {float(c.loc[parted, col].median()):.2f} sqrt(a/g) from release"
+        if parted.mean() >= 0.5:
+            text += (
+                "; beyond that one impact is not reproducible even at one gravity, so single trajectories "
+                "cannot carry a between-gravity claim."
+            )
+        else:
+            text += (
+                f"; the others stay within {threshold:g} a over the whole run (largest separation "
+                f"{float(c.loc[~parted, 'max_separation'].max()):.2g} a): here the bed does not amplify "
+                "round-off to the scale of the trajectory."
+            )
+        out.append(text)
+    return out
+
+
+def _differs(
+    diffs: pd.DataFrame, arm: str, gb: float, gravity: str, alpha: float, series: str = "main"
+) -> bool | None:
     """Whether `arm` shows a between-gravity difference in depth or run-out (sign-flip
-    p < alpha, Bonferroni over the two); None when the cell is missing."""
+    p < alpha, Bonferroni over the two) in `series`; None when the cell is missing."""
+    diffs = _with_series(diffs)
     c = diffs[
-        (diffs["arm"] == arm)
+        (diffs["series"] == series)
+        & (diffs["arm"] == arm)
         & (diffs["bennu_gamma_s"] == gb)
         & (diffs["gravity"] == gravity)
         & diffs["observable"].isin(["depth", "runout"])
@@ -438,14 +515,15 @@ def arms_figure(diffs: pd.DataFrame, *, observable: str = "depth", ax=None):
         fig = ax.figure
     sel = diffs[diffs["observable"] == observable]
     cases = sorted(sel["bennu_gamma_s"].unique())
-    labels = list(dict.fromkeys(f"{r.arm} {r.gravity}" for r in sel.itertuples()))
+
+    def label(r) -> str:
+        return f"{r.arm} {r.gravity}" + ("" if r.series == "main" else f" ({r.series})")
+
+    labels = list(dict.fromkeys(label(r) for r in sel.itertuples()))
     xpos = {lab: i for i, lab in enumerate(labels)}
     for j, gb in enumerate(cases):
         c = sel[sel["bennu_gamma_s"] == gb]
-        x = (
-            np.array([xpos[f"{r.arm} {r.gravity}"] for r in c.itertuples()])
-            + (j - (len(cases) - 1) / 2) * 0.2
-        )
+        x = np.array([xpos[label(r)] for r in c.itertuples()]) + (j - (len(cases) - 1) / 2) * 0.2
         y = c["mean_difference"].to_numpy()
         err = np.vstack([y - c["ci_lo"].to_numpy(), c["ci_hi"].to_numpy() - y])
         name = "Bo = inf" if gb == 0 else f"Bond-matched (Bennu gamma_s {gb:g} J/m^2)"
@@ -460,6 +538,51 @@ def arms_figure(diffs: pd.DataFrame, *, observable: str = "depth", ax=None):
     ax.legend(fontsize=8)
     fig.tight_layout()
     return fig
+
+
+def null_divergence(
+    runs: pd.DataFrame, traj: pd.DataFrame, thresholds: tuple[float, ...] = (1e-6, 1e-2)
+) -> pd.DataFrame:
+    """How fast the null control's twins part: per A0 pair (series, gravity, Bond case,
+    release point), the largest scaled separation max(|dz|, |d(x - x0)|) / a over the run
+    and the time tau = t / sqrt(a/g) from release at which it first exceeds each threshold
+    (NaN: never). The twins run the same scaled equations (`dem_similarity.md`), so their
+    separation is round-off grown by the granular dynamics; it bounds how far one impact
+    can be compared with another at all. Both members write rows at the same scaled times
+    (0.01 sqrt(a/g)), so the crossing is resolved to that interval."""
+    runs = _with_series(runs)
+    by_run = dict(tuple(traj.groupby("run_id")))
+    earth = runs[runs["arm"] == "earth"]
+    rows = []
+    for _, r in runs[runs["arm"] == "A0"].iterrows():
+        twin = earth[
+            (earth["series"] == r["series"])
+            & (earth["bennu_gamma_s"] == r["bennu_gamma_s"])
+            & (earth["location"] == r["location"])
+        ]
+        if twin.empty:
+            continue
+        e = twin.iloc[0]
+        a = float(r["radius"])
+        te, tg = by_run[e["run_id"]], by_run[r["run_id"]]
+        n = min(len(te), len(tg))
+        dz = np.abs(te["z"].to_numpy()[:n] - tg["z"].to_numpy()[:n]) / a
+        xe, xg = te["x"].to_numpy()[:n], tg["x"].to_numpy()[:n]
+        dx = np.abs((xe - xe[0]) - (xg - xg[0])) / a
+        sep = np.maximum(dz, dx)
+        tau = te["t"].to_numpy()[:n] / math.sqrt(a / float(e["g"]))
+        row = {
+            "series": r["series"],
+            "gravity": r["gravity"],
+            "bennu_gamma_s": float(r["bennu_gamma_s"]),
+            "location": float(r["location"]),
+            "max_separation": float(sep.max()),
+        }
+        for th in thresholds:
+            over = np.flatnonzero(sep > th)
+            row[f"tau_{th:g}"] = float(tau[over[0]]) if len(over) else math.nan
+        rows.append(row)
+    return pd.DataFrame(rows)
 
 
 def _scaled_after_contact(t: pd.DataFrame, a: float, g: float) -> pd.DataFrame:
@@ -477,13 +600,15 @@ def _scaled_after_contact(t: pd.DataFrame, a: float, g: float) -> pd.DataFrame:
 
 
 def dem_bands(runs: pd.DataFrame, traj: pd.DataFrame, tau_max: float = 4.0, n: int = 201) -> pd.DataFrame:
-    """Ensemble band of the scaled depth z/a against tau (from first contact) per cell:
+    """Ensemble band of the scaled depth z/a against tau (from first contact) per cell
+    (series, arm, gravity, Bond case):
     mean, 95 % t interval, min and max over the release points (a run that ended early
     holds its last value, the disc at rest or gone)."""
     grid = np.linspace(0.0, tau_max, n)
     by_run = dict(tuple(traj.groupby("run_id")))
+    runs = _with_series(runs)
     rows = []
-    for (arm, gravity, gb), c in runs.groupby(["arm", "gravity", "bennu_gamma_s"], sort=False):
+    for (series, arm, gravity, gb), c in runs.groupby(CELL, sort=False):
         curves = []
         for _, r in c.iterrows():
             s = _scaled_after_contact(by_run[r["run_id"]], float(r["radius"]), float(r["g"]))
@@ -493,6 +618,7 @@ def dem_bands(runs: pd.DataFrame, traj: pd.DataFrame, tau_max: float = 4.0, n: i
             m, lo, hi = t_interval(z[:, j])
             rows.append(
                 {
+                    "series": series,
                     "arm": arm,
                     "gravity": gravity,
                     "bennu_gamma_s": gb,
@@ -511,15 +637,17 @@ def dem_bands(runs: pd.DataFrame, traj: pd.DataFrame, tau_max: float = 4.0, n: i
 def drft_three_ways(
     cells: pd.DataFrame,
     *,
-    plate_medium=None,
+    plate_media: dict | None = None,
     calibrated: dict | None = None,
     froude: float = 5.5,
     angle_deg: float = 20.0,
 ) -> pd.DataFrame:
     """DRFT at each (gravity, bennu_gamma_s) of `cells`: with the paper's default
-    coefficients, with alpha and lambda measured by plate drag in the arms' Earth bed
-    (`plate_medium`, a `drft.Medium`, alpha scaled with g as DRFT does), and with the
-    gradient-calibrated coefficients (`calibrated`: {(gravity, bennu_gamma_s): Medium}).
+    coefficients, with alpha and lambda measured by plate drag in the arms' beds
+    (`plate_media`: {gravity: `drft.Medium`}; a gravity with a plate series of its own
+    uses it, "plate drag, same bed"; another uses the Earth bed's, alpha scaled with g as
+    DRFT does, "plate drag, Earth bed"), and with the gradient-calibrated coefficients
+    (`calibrated`: {(gravity, bennu_gamma_s): Medium}).
     The cohesion of a Bond-matched cell is the paper's tensile fit at its Bennu gamma_s,
     scaled with g (`compare.drft_cohesion`). Rows: coefficients, gravity, bennu_gamma_s,
     tau (from contact) [sqrt(a/g)], x_a, z_a [a], outcome."""
@@ -534,8 +662,11 @@ def drft_three_ways(
         g = drft.GRAVITY[gravity]
         c = 0.0 if gb == 0 else drft_cohesion(drft.bond(gb, drft.GRAVITY["bennu"]), g)
         media = {"paper default": drft.Medium(cohesion=c)}
-        if plate_medium is not None:
-            media["plate drag, same bed"] = dataclasses.replace(plate_medium, cohesion=c)
+        plates = plate_media or {}
+        if gravity in plates:
+            media["plate drag, same bed"] = dataclasses.replace(plates[gravity], cohesion=c)
+        elif "earth" in plates:
+            media["plate drag, Earth bed"] = dataclasses.replace(plates["earth"], cohesion=c)
         if calibrated and (gravity, gb) in calibrated:
             media["gradient-calibrated"] = calibrated[(gravity, gb)]
         for name, medium in media.items():
@@ -563,13 +694,15 @@ def drft_three_ways(
     return pd.DataFrame(rows)
 
 
-def arms_drft_figure(bands: pd.DataFrame, model: pd.DataFrame, *, arm: str = "A4", axes=None):
+def arms_drft_figure(
+    bands: pd.DataFrame, model: pd.DataFrame, *, arm: str = "A4", series: str = "main", axes=None
+):
     """DEM ensemble band (mean, 95 % interval, min-max) of z/a against tau for the Earth
-    member and `arm`'s other gravities, with the DRFT curves of `drft_three_ways`. One
-    panel per (gravity, Bond case). Returns the figure."""
+    member and `arm`'s other gravities in `series`, with the DRFT curves of
+    `drft_three_ways`. One panel per (gravity, Bond case). Returns the figure."""
     import matplotlib.pyplot as plt
 
-    sel = bands[bands["arm"].isin(["earth", arm])]
+    sel = bands[bands["arm"].isin(["earth", arm]) & (bands["series"] == series)]
     keys = list(dict.fromkeys(zip(sel["gravity"], sel["bennu_gamma_s"], strict=True)))
     if axes is None:
         fig, axes = plt.subplots(1, max(1, len(keys)), figsize=(4.2 * max(1, len(keys)), 3.4), squeeze=False)
@@ -610,8 +743,10 @@ def arms_study(ref: dict, *, plate_fits: dict | None = None, calibration: pd.Dat
     """Everything the report's section "why the DEM does not collapse" shows, from the
     bundled arms export (`ref["arm_runs"]`, `ref["arm_trajectories"]`): observables, cell
     summaries, paired differences, the factorial analysis, the verdict, the DEM bands and
-    DRFT three ways (paper default; alpha, lambda from the Earth Bo = inf plate series of
-    `plate_fits`; the per-gravity gradient calibration of `calibration` at Bo = inf).
+    DRFT three ways (paper default; alpha, lambda from the plate series of `plate_fits`
+    in the Earth bed, key "earth, gamma_s = 0 J/m^2", and in the A4 Moon bed, key
+    "moon (A4 bed), gamma_s = 0 J/m^2", each fit with its `bed_id`; the per-gravity
+    gradient calibration of `calibration` at Bo = inf).
     Empty dict when nothing is bundled."""
     import drft
 
@@ -623,29 +758,38 @@ def arms_study(ref: dict, *, plate_fits: dict | None = None, calibration: pd.Dat
     diffs = paired_differences(obs)
     anova = factorial_anova(obs)
     bands = dem_bands(runs, traj)
-    medium = None
-    fit = (plate_fits or {}).get("earth, gamma_s = 0 J/m^2")
-    if fit is not None and np.isfinite(fit["lambda"]):
-        beds = ref.get("beds", pd.DataFrame())
-        earth = beds[(beds.get("gravity") == "earth") & (beds.get("gamma_s") == 0)] if len(beds) else beds
-        packing = float(earth["packing_fraction"].iloc[0]) if len(earth) else drft.PACKING_FRACTION
-        medium = plate_medium(fit, drft.EARTH_GRAVITY, packing)
+    divergence = null_divergence(runs, traj)
+    # alpha and lambda measured in the arms' own beds: the Earth bed every arm starts from
+    # (the reference's plate series) and the paper's Moon bed (A4, the arms' plate series).
+    media = {}
+    beds = pd.concat(
+        [ref.get("beds", pd.DataFrame()), ref.get("arm_beds", pd.DataFrame())], ignore_index=True
+    )
+    for gravity, key in (("earth", "earth, gamma_s = 0 J/m^2"), ("moon", "moon (A4 bed), gamma_s = 0 J/m^2")):
+        fit = (plate_fits or {}).get(key)
+        if fit is None or not np.isfinite(fit["lambda"]):
+            continue
+        bed = beds[beds["bed_id"] == fit.get("bed_id")] if len(beds) and "bed_id" in beds else beds.iloc[:0]
+        packing = float(bed["packing_fraction"].iloc[0]) if len(bed) else drft.PACKING_FRACTION
+        media[gravity] = plate_medium(fit, drft.GRAVITY[gravity], packing)
     calibrated = {}
     if calibration is not None and len(calibration):
         for _, r in calibration[np.isinf(calibration["bond_dem"])].iterrows():
             if r["fit"] in drft.GRAVITY:
                 calibrated[(r["fit"], 0.0)] = drft.Medium(lam=float(r["lambda"]), zeta=float(r["zeta_earth"]))
-    sel = runs[runs["arm"].isin(["earth", "A4"])]
-    model = drft_three_ways(sel, plate_medium=medium, calibrated=calibrated)
+    series = runs["series"] if "series" in runs.columns else pd.Series("main", index=runs.index)
+    sel = runs[runs["arm"].isin(["earth", "A4"]) & (series == "main")]
+    model = drft_three_ways(sel, plate_media=media, calibrated=calibrated)
     return {
         "obs": obs,
         "cells": cells,
         "diffs": diffs,
         "anova": anova,
-        "verdict": arms_verdict(diffs, anova),
+        "verdict": arms_verdict(diffs, anova) + divergence_verdict(divergence),
+        "divergence": divergence,
         "bands": bands,
         "model": model,
-        "plate_medium": medium,
+        "plate_media": media,
         "beds": ref.get("arm_beds", pd.DataFrame()),
         "missing": ref.get("arm_provenance", {}).get("missing", []),
     }

@@ -249,8 +249,14 @@ def fit_plate(
 
 
 def tensile_table(tensile_runs: pd.DataFrame, *, tolerance: float = 0.1) -> pd.DataFrame:
-    """DEM tensile strength per gravity and gamma_s, next to the paper's fit and its listed
-    values [Pa].
+    """DEM tensile strength per gravity, protocol and gamma_s, next to the paper's fit and
+    its listed values [Pa].
+
+    `protocol` (a column of `tensile_runs`; "paper" where absent): "paper", the pull
+    against gravity, or "unloaded", gravity ramped to zero first (`TensileSpec.unload`),
+    which measures the bonds alone. `sigma_control` is the same protocol's cohesionless
+    control (gamma_s = 0) at the same gravity: the floor (contact damping) a cohesive
+    value must stand above.
 
     Runs at several pulling speeds (`speed` [m/s]) are one row: `sigma_dem` is their mean
     peak stress, `sigma_dem_err` half their range (the speed dependence, the test's
@@ -259,15 +265,17 @@ def tensile_table(tensile_runs: pd.DataFrame, *, tolerance: float = 0.1) -> pd.D
     `sigma_dem_paper` is the paper's normalisation F / (W 2 r_mean) where the table has
     `peak_stress_paper`. A run that never turned tensile has no peak (NaN): `tensile`
     counts the runs that did; a cohesionless control must have none. `separated` says
-    whether every run's layer came free (final force within 5 % of zero relative to the
-    initial load); where it did not, the peak is a lower bound.
+    whether every run's layer came free (final force within 5 % of the peak, or of the
+    initial load where there is no peak); where it did not, the peak is a lower bound.
     """
     listed = dict(zip(drft.PAPER_GAMMA_S, drft.PAPER_SIGMA_LISTED, strict=True))
     df = tensile_runs.copy()
     if "speed" not in df.columns:
         df["speed"] = np.nan
+    if "protocol" not in df.columns:
+        df["protocol"] = "paper"
     rows = []
-    for (gravity, gs), c in df.groupby(["gravity", "gamma_s"], sort=False):
+    for (gravity, protocol, gs), c in df.groupby(["gravity", "protocol", "gamma_s"], sort=False):
         peaks = pd.to_numeric(c["peak_stress"], errors="coerce").to_numpy(float)
         ok = np.isfinite(peaks) & (peaks > 0)
         mean = float(peaks[ok].mean()) if ok.any() else np.nan
@@ -278,17 +286,23 @@ def tensile_table(tensile_runs: pd.DataFrame, *, tolerance: float = 0.1) -> pd.D
             else np.nan
         )
         if "final_force" in c.columns and "initial_force" in c.columns:
-            sep = bool(
-                (
-                    np.abs(c["final_force"].to_numpy(float))
-                    <= 0.05 * np.abs(c["initial_force"].to_numpy(float))
-                ).all()
+            # Separated: the final force within 5 % of the peak, or of the initial load
+            # where the record never turned tensile.
+            peak_f = (
+                pd.to_numeric(c["peak_force"], errors="coerce").to_numpy(float)
+                if "peak_force" in c.columns
+                else np.full(len(c), np.nan)
             )
+            load = np.where(
+                np.isfinite(peak_f) & (peak_f > 0), peak_f, np.abs(c["initial_force"].to_numpy(float))
+            )
+            sep = bool((np.abs(c["final_force"].to_numpy(float)) <= 0.05 * load).all())
         else:
             sep = np.nan
         rows.append(
             {
                 "gravity": gravity,
+                "protocol": protocol,
                 "gamma_s": float(gs),
                 "runs": int(len(c)),
                 "speeds": ",".join(f"{v:g}" for v in c["speed"]),
@@ -302,4 +316,8 @@ def tensile_table(tensile_runs: pd.DataFrame, *, tolerance: float = 0.1) -> pd.D
                 "sigma_paper_listed": listed.get(float(gs), np.nan),
             }
         )
-    return pd.DataFrame(rows)
+    out = pd.DataFrame(rows)
+    if len(out):
+        control = out[out["gamma_s"] == 0].set_index(["gravity", "protocol"])["sigma_dem"].to_dict()
+        out["sigma_control"] = [control.get((r.gravity, r.protocol), np.nan) for r in out.itertuples()]
+    return out

@@ -198,30 +198,38 @@ def compute_study(
             suffixes=("_dem", "_drft"),
         )
 
-    pr, rec, beds = ref["plate_runs"], ref["plate_records"], ref["beds"]
     rows, plate_fits = [], {}
-    for (grav, gs), runs in pr.groupby(["gravity", "gamma_s"]) if len(pr) else []:
-        bed = beds[beds["bed_id"] == runs["bed_id"].iloc[0]] if len(beds) else beds
-        packing = float(bed["packing_fraction"].iloc[0]) if len(bed) else drft.PACKING_FRACTION
-        f = fitting.fit_plate(runs, rec, rho_c=packing * drft.GRAIN_DENSITY)
-        plate_fits[f"{grav}, gamma_s = {gs:g} J/m^2"] = f
-        rows.append(
-            {
-                "gravity": grav,
-                "gamma_s": float(gs),
-                "alpha_x_N_cm3": f["alpha_x"] / 1e6,
-                "alpha_x_err": f["alpha_x_err"] / 1e6,
-                "alpha_z_N_cm3": f["alpha_z"] / 1e6,
-                "alpha_z_err": f["alpha_z_err"] / 1e6,
-                "c_x_Pa": f.get("c_x", 0.0),
-                "c_x_err": f.get("c_x_err", 0.0),
-                "alpha_method": f.get("alpha_method", ""),
-                "lambda": f["lambda"],
-                "lambda_err": f["lambda_err"],
-                "zeta_li2013_N_m3": f["zeta_li2013"],
-                "runs": len(runs),
-            }
-        )
+    # The reference's plate series (the Earth bed every arm starts from) and the arms' own
+    # (in the paper's Moon bed, A4).
+    series = [(ref["plate_runs"], ref["plate_records"], ref["beds"], "")]
+    apr = ref.get("arm_plate_runs", pd.DataFrame())
+    if len(apr):
+        for arm, runs in apr.groupby("arm", sort=False):
+            series.append((runs, ref["arm_plate_records"], ref["arm_beds"], f" ({arm} bed)"))
+    for pr, rec, beds, tag in series:
+        for (grav, gs), runs in pr.groupby(["gravity", "gamma_s"]) if len(pr) else []:
+            bed = beds[beds["bed_id"] == runs["bed_id"].iloc[0]] if len(beds) else beds
+            packing = float(bed["packing_fraction"].iloc[0]) if len(bed) else drft.PACKING_FRACTION
+            f = fitting.fit_plate(runs, rec, rho_c=packing * drft.GRAIN_DENSITY)
+            f["bed_id"] = runs["bed_id"].iloc[0]
+            plate_fits[f"{grav}{tag}, gamma_s = {gs:g} J/m^2"] = f
+            rows.append(
+                {
+                    "gravity": f"{grav}{tag}",
+                    "gamma_s": float(gs),
+                    "alpha_x_N_cm3": f["alpha_x"] / 1e6,
+                    "alpha_x_err": f["alpha_x_err"] / 1e6,
+                    "alpha_z_N_cm3": f["alpha_z"] / 1e6,
+                    "alpha_z_err": f["alpha_z_err"] / 1e6,
+                    "c_x_Pa": f.get("c_x", 0.0),
+                    "c_x_err": f.get("c_x_err", 0.0),
+                    "alpha_method": f.get("alpha_method", ""),
+                    "lambda": f["lambda"],
+                    "lambda_err": f["lambda_err"],
+                    "zeta_li2013_N_m3": f["zeta_li2013"],
+                    "runs": len(runs),
+                }
+            )
     paper = fitting.PAPER_ALPHA_LAMBDA.rename(
         columns={"alpha_x_N_cm3": "paper_alpha_x", "alpha_z_N_cm3": "paper_alpha_z", "lambda": "paper_lambda"}
     )
@@ -272,7 +280,7 @@ def compute_study(
         agreement=agree,
         map_critical=mcrit,
         plate_fits=plate_fits,
-        alpha_lambda=paper.merge(ours, on=["gravity", "gamma_s"], how="left"),
+        alpha_lambda=paper.merge(ours, on=["gravity", "gamma_s"], how="outer", sort=False),
         tensile=tt,
         calibration=cal,
         dem_cells=cells,
@@ -709,6 +717,7 @@ def render_report(study: Study, claims: pd.DataFrame, out: Path, *, fmt: str = "
             "sigma_dem_paper": "Pa",
             "sigma_paper_fit": "Pa",
             "sigma_paper_listed": "Pa",
+            "sigma_control": "Pa",
         },
     )
     _sigma_figure(tt, out / f"sigma_gamma.{fmt}")
@@ -722,7 +731,12 @@ def render_report(study: Study, claims: pd.DataFrame, out: Path, *, fmt: str = "
         "",
         "DEM tensile tests of the bundled reference (pull ramped up; `sigma_dem` = peak F/(W L), the physical "
         "stress, `sigma_dem_paper` = peak F/(W 2 r_mean), the paper's normalisation; runs at two speeds joined, "
-        "`sigma_dem_err` half their range; the cohesionless control must have no tensile peak):",
+        "`sigma_dem_err` half their range; `sigma_control` the cohesionless control of the same protocol, the "
+        "floor a cohesive value must stand above). Two protocols: `paper`, the top layer pulled against "
+        "gravity as the paper states, and `unloaded`, gravity first ramped to zero over 2 t_g (damped, then the "
+        "bed quenched), so that the pull meets the bonds alone. At L = 1 m a grain weighs 15 times the "
+        "gamma_s = 1 J/m^2 pull-off: under gravity the record is the unloading of the column's weight and "
+        "never turns tensile below ~10 J/m^2; the unloaded test measures what the bonds hold:",
         "",
         _md_table(tt) if len(tt) else "(none bundled yet)",
     ]
@@ -767,13 +781,17 @@ def _sigma_figure(tt: pd.DataFrame, path: Path) -> None:
     gs = np.logspace(-2, 4, 50)
     ax.loglog(gs, [drft.tensile_strength_fit(g) for g in gs], "k-", label="paper fit")
     ax.loglog(drft.PAPER_GAMMA_S[1:], drft.PAPER_SIGMA_LISTED[1:], "ks", mfc="none", label="paper listed")
-    for grav, m in tt.groupby("gravity") if len(tt) else []:
+    by = ["gravity", "protocol"] if "protocol" in tt.columns else ["gravity"]
+    for key, m in tt.groupby(by) if len(tt) else []:
+        name = " ".join(key) if isinstance(key, tuple) else key
         ok = (m["sigma_dem"] > 0) & (m["gamma_s"] > 0)
+        if not ok.any():
+            continue
         err = m["sigma_dem_err"][ok].fillna(0.0) if "sigma_dem_err" in m else None
-        ax.errorbar(m["gamma_s"][ok], m["sigma_dem"][ok], yerr=err, fmt="o", label=f"DEM {grav}, F/(W L)")
+        ax.errorbar(m["gamma_s"][ok], m["sigma_dem"][ok], yerr=err, fmt="o", label=f"DEM {name}, F/(W L)")
         if "sigma_dem_paper" in m:
             ax.plot(
-                m["gamma_s"][ok], m["sigma_dem_paper"][ok], "^", mfc="none", label=f"DEM {grav}, F/(W 2 r)"
+                m["gamma_s"][ok], m["sigma_dem_paper"][ok], "^", mfc="none", label=f"DEM {name}, F/(W 2 r)"
             )
     ax.set_xscale("log")
     ax.set_yscale("log")
@@ -944,6 +962,7 @@ def _arms_section(study: Study, out: Path, fmt: str) -> list[str]:
     save_figure(dem_arms.arms_drft_figure(a["bands"], a["model"]), out / f"arm_drft.{fmt}", dpi=130)
     cells = a["cells"]
     show = [
+        "series",
         "arm",
         "gravity",
         "bennu_gamma_s",
@@ -972,7 +991,14 @@ def _arms_section(study: Study, out: Path, fmt: str) -> list[str]:
         "its 95 % interval; differences are paired (same release point) and tested with an exact sign-flip "
         "test. Tables: `arm_impacts.csv` (per impact, with the exact diagnostics: contacts broken, peak disc "
         "force, energy dissipated, bed kinetic energy), `arm_cells.csv`, `arm_differences.csv`, "
-        "`arm_anova.csv`.",
+        "`arm_anova.csv`. `series`: `main` is the bed of every arm; `seed2` replicates A0 and A4 (Bo = inf) "
+        "on a second bed seed, `L2r` replicates A4 (Bo = inf) at L = 2 r_mean (the main bed re-equilibrated "
+        "at that L), and `main+seed2` pools the two seeds' pairs (the bed-to-bed scatter included). A0's "
+        "spread is the floor: its members run the same scaled equations, so its differences are round-off "
+        "amplified by the granular dynamics over the run (they vanish for short runs; tests/test_dem_arms.py). "
+        "Energy dissipated is the total: the LAMMPS wheel has no PYTHON package, and `pair/local` of pair "
+        "granular gives the tangential force and the separation but not the damping force or the relative "
+        "velocity, so the split between normal damping and friction is not measured.",
         "",
         _md_table(cells[[c for c in show if c in cells.columns]], ".3g"),
         "",
@@ -981,6 +1007,25 @@ def _arms_section(study: Study, out: Path, fmt: str) -> list[str]:
         _md_table(diffs[diffs["observable"].isin(["depth", "runout", "outcome_changed"])], ".3g"),
         "",
     ]
+    div = a.get("divergence", pd.DataFrame())
+    if len(div):
+        write_csv(
+            out / "arm_null_divergence.csv",
+            div,
+            {
+                "bennu_gamma_s": "J/m^2",
+                "max_separation": "a",
+                **{c: "sqrt(a/g) (from release)" for c in div.columns if c.startswith("tau_")},
+            },
+        )
+        md += [
+            "How fast the null control's twins part (`arm_null_divergence.csv`): the largest scaled separation "
+            "of each A0 pair and the time from release at which it first exceeds 1e-6 a and 1e-2 a. They run "
+            "the same scaled equations, so this is round-off grown by the granular dynamics:",
+            "",
+            _md_table(div, ".3g"),
+            "",
+        ]
     if len(a["anova"]):
         md += [
             "Two-factor analysis (E, eta_n0) of the paired differences (A0, A1, A2, A12):",
@@ -1003,8 +1048,9 @@ def _arms_section(study: Study, out: Path, fmt: str) -> list[str]:
         "",
         f"DEM against DRFT (`arm_drft.{fmt}`, `arm_drft.csv`, `arm_bands.csv`): the DEM ensemble band of the "
         "Earth member and of the paper's arm (A4) with DRFT three ways: the paper's default coefficients, "
-        "alpha and lambda measured by plate drag in the arms' Earth bed (section 5; DRFT scales alpha with g), "
-        "and the gradient calibration of section 4 (full study only).",
+        "alpha and lambda measured by plate drag in the same bed (section 5: the Earth bed every arm starts "
+        "from, and the paper's Moon bed of A4; where a gravity has no plate series of its own, the Earth bed's "
+        "with alpha scaled by g as DRFT does), and the gradient calibration of section 4 (full study only).",
     ]
     if a["missing"]:
         md += [

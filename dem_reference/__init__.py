@@ -5,7 +5,20 @@ impact, plate drag, tensile test) is a checkpoint in a cache outside the work tr
 bundled tables live in `dem_reference/data/`; `drft dem reference` regenerates them.
 """
 
-from ._arms import ARM_PLAN, ARMS, ARMS_DIR, Arm, ArmPlan, arm_tasks, export_arms, run_arms
+from ._arms import (
+    ARM_PLAN,
+    ARM_PLAN_LENGTH,
+    ARM_PLAN_SEED,
+    ARM_PLAN_STIFFEN,
+    ARM_PLANS,
+    ARMS,
+    ARMS_DIR,
+    Arm,
+    ArmPlan,
+    arm_tasks,
+    export_arms,
+    run_arms,
+)
 from ._engine import DemError, lammps_version, load_lammps, run_deck
 from ._graph import StageCall, make_client, run_dask, run_serial
 from ._maps import (
@@ -53,6 +66,10 @@ from ._summary import SURFACE_CONTACT_HEIGHT, impact_outcome, load_reference, re
 
 __all__ = [
     "ARM_PLAN",
+    "ARM_PLAN_LENGTH",
+    "ARM_PLAN_SEED",
+    "ARM_PLAN_STIFFEN",
+    "ARM_PLANS",
     "ARMS",
     "ARMS_DIR",
     "Arm",

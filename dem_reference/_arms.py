@@ -29,7 +29,7 @@ import math
 import shutil
 import tempfile
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -40,7 +40,7 @@ from drft._presets import GRAVITY, speed_from_froude
 
 from ._engine import DemError, lammps_version
 from ._graph import StageCall, run_calls, run_serial
-from ._params import BedSpec, ImpactSpec, Numerics, as_record
+from ._params import QUASI_STATIC_FROUDE, BedSpec, ImpactSpec, Numerics, PlateSpec, as_record
 from ._pipeline import (
     Stage,
     StageMissing,
@@ -50,12 +50,26 @@ from ._pipeline import (
     ramp_gravity,
     relax_bed,
     run_impact,
+    run_plate,
     settle_bed,
     similar_bed,
     similar_material,
 )
 
-__all__ = ["Arm", "ARMS", "ArmPlan", "ARM_PLAN", "arm_tasks", "run_arms", "export_arms", "ARMS_DIR"]
+__all__ = [
+    "Arm",
+    "ARMS",
+    "ArmPlan",
+    "ARM_PLAN",
+    "ARM_PLAN_SEED",
+    "ARM_PLAN_LENGTH",
+    "ARM_PLAN_STIFFEN",
+    "ARM_PLANS",
+    "arm_tasks",
+    "run_arms",
+    "export_arms",
+    "ARMS_DIR",
+]
 
 ARMS_DIR = Path(__file__).resolve().parent / "data" / "arms"
 
@@ -120,6 +134,20 @@ class ArmPlan:
         cells: (arm, gravity, bennu gamma_s) to run at the gravity besides the Earth
             member, in computing order.
         t_max: impact run length [sqrt(a/g)].
+        name: the series this plan is (a word; `main` is the bundled plan, others are
+            replications on another bed: a seed, another L). Labels and exported rows
+            carry it; statistics pair impacts only within a series.
+        relax_length: None: the arms start from the poured bed (L = `bed.length`); a
+            length [m]: from the poured bed re-equilibrated at this L (`relax_bed`, the
+            reference's L variant), so only L differs from the main series.
+        plates: plate-drag series in an arm's bed: (arm, gravity, bennu gamma_s, top
+            depths [m], plate Froude numbers v / sqrt(g h) [-]), every depth at every
+            Froude number (`PlateSpec` defaults otherwise), for DRFT with alpha and
+            lambda measured in the very bed the impacts start from.
+        plate_height: plate height h of those series [m] (the reference's 10 mm).
+        stiffen_chunks: 0: an arm with the paper's E switches the mapped bed to it at once
+            before relaxing (the main series); n > 0: in n geometric steps
+            (`relax_bed(stiffen_chunks=n)`), so the bed keeps its packing.
     """
 
     bed: BedSpec = field(default_factory=BedSpec)
@@ -145,8 +173,28 @@ class ArmPlan:
         ("A3", "moon", 0.1),
     )
     t_max: float = 5.0
+    name: str = "main"
+    relax_length: float | None = None
+    plates: tuple[tuple[str, str, float, tuple[float, ...], tuple[float, ...]], ...] = ()
+    plate_height: float = 0.01
+    stiffen_chunks: int = 0
 
     def __post_init__(self) -> None:
+        if not self.name or " " in self.name:
+            raise ParameterError("name", self.name, "a non-empty word (no spaces)")
+        if not (isinstance(self.stiffen_chunks, int) and self.stiffen_chunks >= 0):
+            raise ParameterError("stiffen_chunks", self.stiffen_chunks, "an integer >= 0")
+        if not self.plate_height > 0:
+            raise ParameterError("plate_height", self.plate_height, "> 0 m")
+        if self.relax_length is not None and not self.relax_length > 0:
+            raise ParameterError("relax_length", self.relax_length, "None or > 0 m")
+        for arm, gravity, gb, depths, frs in self.plates:
+            if arm not in ARMS or gravity not in GRAVITY or gb < 0 or not depths or not frs:
+                raise ParameterError(
+                    "plates",
+                    (arm, gravity, gb, depths, frs),
+                    f"(arm in {sorted(ARMS)}, gravity, bennu gamma_s >= 0, top depths, plate Froude numbers)",
+                )
         if len(self.locations) < 1:
             raise ParameterError("locations", self.locations, "at least one release point")
         for arm, gravity, gb in self.cells:
@@ -164,7 +212,41 @@ class ArmPlan:
         return bennu_gamma * GRAVITY[gravity] / GRAVITY["bennu"]
 
 
-ARM_PLAN = ArmPlan()
+ARM_PLAN = ArmPlan(
+    # alpha and lambda in the paper's Moon bed (A4, Bo = inf), as the reference measures
+    # them in the Earth bed every arm starts from: three depths quasi-static, three faster
+    # runs at the middle depth.
+    plates=(
+        ("A4", "moon", 0.0, (2e-3, 7e-3, 12e-3), (QUASI_STATIC_FROUDE,)),
+        ("A4", "moon", 0.0, (7e-3,), (0.5, 1.0, 1.5)),
+    ),
+)
+
+#: Replications of the decisive cells at Bo = inf: a second bed seed (A0 and A4), and the
+#: paper's arm at L = 2 r_mean (the tensile normalisation's L), from the main bed
+#: re-equilibrated at that L. The Bond-matched case is not replicated: at L = 2 r_mean it
+#: needs dt = 0.6 ns (2.4e8 steps an impact), on a second seed ~3 core-hours of beds.
+ARM_PLAN_SEED = replace(
+    ARM_PLAN,
+    name="seed2",
+    bed=replace(ARM_PLAN.bed, seed=20261215),
+    cells=(("A0", "moon", 0.0), ("A4", "moon", 0.0)),
+    plates=(),
+)
+ARM_PLAN_LENGTH = replace(
+    ARM_PLAN, name="L2r", relax_length=2 * ARM_PLAN.bed.r_mean, cells=(("A4", "moon", 0.0),), plates=()
+)
+#: The 2 x 2 design again with the paper's E reached in 20 steps (A1, A12; A0 and A2 are
+#: the main series' own stages, shared), so the stiffness arms keep the bed's packing.
+ARM_PLAN_STIFFEN = replace(
+    ARM_PLAN,
+    name="Eramp",
+    stiffen_chunks=20,
+    cells=tuple((arm, "moon", gb) for gb in (0.1, 0.0) for arm in ("A1", "A12", "A0", "A2")),
+    plates=(),
+)
+#: Every series of the arms experiment, in computing order.
+ARM_PLANS: tuple[ArmPlan, ...] = (ARM_PLAN, ARM_PLAN_SEED, ARM_PLAN_LENGTH, ARM_PLAN_STIFFEN)
 
 
 def arm_material(plan: ArmPlan, arm: Arm, g: float):
@@ -183,22 +265,31 @@ class _ArmGraph:
         self.plan = plan
         self._beds: dict[tuple, StageCall] = {}
 
+    @property
+    def spec(self) -> BedSpec:
+        """The bed of every member (the poured bed, at `relax_length` when set)."""
+        p = self.plan
+        return p.bed if p.relax_length is None else replace(p.bed, length=p.relax_length)
+
     def earth(self, bennu_gamma: float) -> StageCall:
         """The Earth bed all arms start from (the reference's, shared cache stages)."""
         key = ("earth", bennu_gamma)
         if key not in self._beds:
             p = self.plan
             call = StageCall(settle_bed, None, (p.bed, p.numerics), {"g": GRAVITY["earth"]})
+            if p.relax_length is not None:
+                # The reference's L variant: same grains and packing, new masses.
+                call = StageCall(relax_bed, call, (self.spec, p.numerics))
             if bennu_gamma > 0:
                 call = StageCall(
-                    add_cohesion, call, (p.bed, p.numerics), {"gamma_s": p.gamma_s("earth", bennu_gamma)}
+                    add_cohesion, call, (self.spec, p.numerics), {"gamma_s": p.gamma_s("earth", bennu_gamma)}
                 )
             self._beds[key] = call
         return self._beds[key]
 
     def member_bed(self, arm: Arm, gravity: str, bennu_gamma: float) -> tuple[StageCall, BedSpec]:
         p, g = self.plan, GRAVITY[gravity]
-        spec = replace(p.bed, material=arm_material(p, arm, g))
+        spec = replace(self.spec, material=arm_material(p, arm, g))
         key = (arm.paper_e, arm.paper_eta, arm.paper_protocol, gravity, bennu_gamma)
         if key not in self._beds:
             earth = self.earth(bennu_gamma)
@@ -219,7 +310,8 @@ class _ArmGraph:
             else:
                 call = StageCall(similar_bed, earth, (spec, p.numerics), {"g": g})
                 if arm.paper_e:  # a stiffer law than similarity: relax the mapped bed under it
-                    call = StageCall(relax_bed, call, (spec, p.numerics))
+                    kw = {"stiffen_chunks": p.stiffen_chunks} if p.stiffen_chunks else {}
+                    call = StageCall(relax_bed, call, (spec, p.numerics), kw)
             self._beds[key] = call
         return self._beds[key], spec
 
@@ -237,68 +329,119 @@ class _ArmGraph:
             kw["require_rest"] = False
         return StageCall(run_impact, bed, (spec, p.numerics, imp), kw)
 
+    def plate(self, arm: Arm, gravity: str, bennu_gamma: float, depth: float, froude: float) -> StageCall:
+        p = self.plan
+        bed, spec = self.member_bed(arm, gravity, bennu_gamma)
+        h = p.plate_height
+        plate = PlateSpec(speed=froude * math.sqrt(GRAVITY[gravity] * h), height=h, top_depth=depth)
+        return StageCall(run_plate, bed, (spec, p.numerics, plate))
+
 
 def _tasks(plan: ArmPlan) -> Iterator[tuple[str, StageCall]]:
     r = _ArmGraph(plan)
     gammas = sorted({gb for _, _, gb in plan.cells})
-    # The Earth member of every arm first, then each cell's ensemble in the plan's order.
+    tail = "" if plan.name == "main" else f" series {plan.name}"
+    # The Earth member of every arm first, then each cell's ensemble in the plan's order,
+    # then the plate series.
     for gb in gammas:
         for loc in plan.locations:
-            yield f"arm earth earth bennu-gamma {gb} loc {loc}", r.impact(ARMS["A0"], "earth", gb, loc)
+            yield f"arm earth earth bennu-gamma {gb} loc {loc}{tail}", r.impact(ARMS["A0"], "earth", gb, loc)
     for arm, gravity, gb in plan.cells:
         for loc in plan.locations:
-            yield f"arm {arm} {gravity} bennu-gamma {gb} loc {loc}", r.impact(ARMS[arm], gravity, gb, loc)
+            yield (
+                f"arm {arm} {gravity} bennu-gamma {gb} loc {loc}{tail}",
+                r.impact(ARMS[arm], gravity, gb, loc),
+            )
+    for arm, gravity, gb, depths, frs in plan.plates:
+        for d in depths:
+            for fr in frs:
+                yield (
+                    f"plate {arm} {gravity} bennu-gamma {gb} depth {d:g} Fr {fr:g}{tail}",
+                    r.plate(ARMS[arm], gravity, gb, d, fr),
+                )
 
 
-def arm_tasks(plan: ArmPlan = ARM_PLAN, only: tuple[str, ...] | None = None) -> list[tuple[str, StageCall]]:
-    """The plan's labelled `StageCall`s in computing order (`only`: label prefixes such as
-    `("arm earth", "arm A0 moon")`)."""
-    calls = list(_tasks(plan))
+def _plans(plans: ArmPlan | Sequence[ArmPlan]) -> tuple[ArmPlan, ...]:
+    plans = (plans,) if isinstance(plans, ArmPlan) else tuple(plans)
+    names = [p.name for p in plans]
+    if len(set(names)) != len(names):
+        raise ParameterError("plans", names, "series with distinct names")
+    return plans
+
+
+def arm_tasks(
+    plans: ArmPlan | Sequence[ArmPlan] = ARM_PLANS,
+    only: tuple[str, ...] | None = None,
+    series: tuple[str, ...] | None = None,
+) -> list[tuple[str, StageCall]]:
+    """The plans' labelled `StageCall`s in computing order (`only`: label prefixes such as
+    `("arm earth", "arm A0 moon")`; `series`: plan names).
+
+    Raises:
+        ParameterError: two plans share a name, or `series` names none of them.
+    """
+    plans = _plans(plans)
+    if series:
+        unknown = sorted(set(series) - {p.name for p in plans})
+        if unknown:
+            raise ParameterError("series", unknown, f"series of the plan: {[p.name for p in plans]}")
+        plans = tuple(p for p in plans if p.name in series)
+    calls = [c for p in plans for c in _tasks(p)]
     if only:
         calls = [(label, c) for label, c in calls if label.startswith(tuple(only))]
     return calls
 
 
 def parse_label(label: str) -> dict:
-    """(arm, gravity, bennu_gamma, location) of a task label."""
+    """(series, arm, gravity, bennu_gamma, location) of an impact task's label."""
     w = label.split()
-    return {"arm": w[1], "gravity": w[2], "bennu_gamma_s": float(w[4]), "location": float(w[6])}
+    series = w[w.index("series") + 1] if "series" in w else "main"
+    return {
+        "series": series,
+        "arm": w[1],
+        "gravity": w[2],
+        "bennu_gamma_s": float(w[4]),
+        "location": float(w[6]),
+    }
 
 
 def run_arms(
-    plan: ArmPlan = ARM_PLAN,
+    plans: ArmPlan | Sequence[ArmPlan] = ARM_PLANS,
     *,
     root: Path | None = None,
     client=None,
     only: tuple[str, ...] | None = None,
+    series: tuple[str, ...] | None = None,
     log: Callable[[str], None] = print,
 ) -> list[str]:
-    """Compute every stage of `plan` not in the cache; return the failures (resumable)."""
-    return run_calls(arm_tasks(plan, only), root=root, client=client, log=log)
+    """Compute every stage of `plans` not in the cache; return the failures (resumable)."""
+    return run_calls(arm_tasks(plans, only, series), root=root, client=client, log=log)
 
 
 def export_arms(
-    plan: ArmPlan = ARM_PLAN,
+    plans: ArmPlan | Sequence[ArmPlan] = ARM_PLANS,
     *,
     root: Path | None = None,
     out: Path = ARMS_DIR,
     command: str = "drft dem arms",
     replace: bool = False,
 ) -> dict:
-    """Write the completed impacts of `plan` to `out` (`arm_runs.csv`, `arm_beds.csv`,
-    `arm_trajectories.csv`, `provenance.json`), whole or not at all; return the provenance.
+    """Write the completed stages of `plans` to `out` (`arm_runs.csv`, `arm_beds.csv`,
+    `arm_trajectories.csv`, `arm_plate_runs.csv`, `arm_plate_records.csv`,
+    `provenance.json`), whole or not at all; return the provenance.
 
     Nothing is computed; stages not in the cache are listed under `missing`.
 
     Raises:
         DemError: `out` holds arm runs the cache does not and `replace` is False.
     """
-    from ._reference import guard_bundled, impact_record, machine_record, stage_groups, swap_folder
+    from ._reference import guard_bundled, impact_record, machine_record, plate_row, stage_groups, swap_folder
 
+    plans = _plans(plans)
     root = Path(root) if root is not None else cache_root()
-    rows, traj, missing, memo = [], [], [], {}
+    rows, traj, plate_rows, plate_records, missing, memo, seen = [], [], [], [], [], {}, set()
     with lookup_only():
-        for label, call in arm_tasks(plan):
+        for label, call in arm_tasks(plans):
             try:
                 st = run_serial(call, memo, root)
             except StageMissing:
@@ -308,10 +451,18 @@ def export_arms(
                 missing.append(f"{label} ({exc})")
                 continue
             i = st.info
+            if st.kind == "plate":
+                w = label.split()
+                row, t = plate_row(st)
+                series = w[w.index("series") + 1] if "series" in w else "main"
+                plate_rows.append({"series": series, "arm": w[1], "bennu_gamma_s": float(w[4]), **row})
+                plate_records.append(t)
+                continue
             rows.append(
                 {
                     **parse_label(label),
                     **impact_record(st),
+                    "seed": i["bed"]["seed"],
                     "disc_mass": math.pi
                     * i["impact"]["radius"] ** 2
                     * i["bed"]["length"]
@@ -332,9 +483,11 @@ def export_arms(
                     },
                 }
             )
-            t = pd.read_csv(st.path / "trajectory.csv")
-            t.insert(0, "run_id", f"impact-{st.key}")
-            traj.append(t)
+            if f"impact-{st.key}" not in seen:  # a stage two series share is stored once
+                seen.add(f"impact-{st.key}")
+                t = pd.read_csv(st.path / "trajectory.csv")
+                t.insert(0, "run_id", f"impact-{st.key}")
+                traj.append(t)
     beds = []
     for st in memo.values():
         if isinstance(st, Stage) and st.kind != "impact":
@@ -357,7 +510,8 @@ def export_arms(
             )
     out = Path(out)
     if not replace:
-        guard_bundled(out, ["arm_runs"], {r["run_id"] for r in rows}, root)
+        kept = {r["run_id"] for r in rows} | {r["run_id"] for r in plate_rows}
+        guard_bundled(out, ["arm_runs", "arm_plate_runs"], kept, root)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
     try:
@@ -365,12 +519,16 @@ def export_arms(
         pd.DataFrame(beds).to_csv(tmp / "arm_beds.csv", index=False, float_format="%.9g")
         tr = pd.concat(traj, ignore_index=True) if traj else pd.DataFrame()
         tr.to_csv(tmp / "arm_trajectories.csv", index=False, float_format="%.7g")
+        pd.DataFrame(plate_rows).to_csv(tmp / "arm_plate_runs.csv", index=False, float_format="%.9g")
+        pr = pd.concat(plate_records, ignore_index=True) if plate_records else pd.DataFrame()
+        pr.to_csv(tmp / "arm_plate_records.csv", index=False, float_format="%.9g")
         prov = {
             "command": command,
-            "plan": as_record(plan),
+            "plans": {p.name: as_record(p) for p in plans},
             "arms": {k: as_record(v) for k, v in ARMS.items()},
             "paper_schedule": PAPER_SCHEDULE,
             "impacts": len(rows),
+            "plates": len(plate_rows),
             "missing": missing,
             "lammps": lammps_version(),
             "machine": machine_record(command),

@@ -305,6 +305,15 @@ class TensileSpec:
     pull-off 4 pi gamma_s R (7.5e-4 N): the default is ten times slower, and the reference
     checks the result at two speeds.
 
+    The paper's protocol pulls against gravity (`unload` 0). At L = 1 m a grain weighs
+    15 times the gamma_s = 1 J/m^2 pull-off, so the unloading of the column's weight
+    hides the bonds and the record never turns tensile below ~10 J/m^2 (measured). With
+    `unload` > 0 the test measures the bed's tensile strength itself: gravity is ramped to
+    zero on every mobile grain over `unload` t_g with the preparation damping on
+    (quasi-static: elastic unloading is much faster than t_g), the bed is held one more
+    t_g at zero gravity, the damping removed, and only then pulled. Without cohesion the
+    unloaded record is then the contact damping alone (it must be ~0).
+
     Attributes:
         speed: final pulling speed [m/s].
         layer: thickness of the pulled top layer (paper 38 mm) [m]; capped at half the
@@ -312,6 +321,8 @@ class TensileSpec:
         distance: pulling distance [m].
         ramp: travel over which the speed ramps up [m].
         samples: most output rows; with fewer steps than this every step is written.
+        unload: 0: the paper's test under gravity; > 0: gravity ramped to zero over this
+            many grain times before the pull [t_g].
     """
 
     speed: float = 3e-5
@@ -319,8 +330,10 @@ class TensileSpec:
     distance: float = 6e-5
     ramp: float = 5e-6
     samples: int = 40000
+    unload: float = 0.0
 
     def __post_init__(self) -> None:
+        check_range("unload", self.unload, 0, math.inf, hi_open=True, unit="t_g")
         check_positive("speed", self.speed, "m/s")
         check_positive("layer", self.layer, "m")
         check_positive("distance", self.distance, "m")

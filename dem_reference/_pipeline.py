@@ -270,14 +270,15 @@ def _bed_results(path: Path, bed: BedSpec, g: float) -> dict:
     }
 
 
-def _damping_fix(bed: BedSpec, group: str, g: float) -> str:
-    """Extra preparation damping of translation and rotation at rate `prep_damping` / t_g.
+def _damping_fix(bed: BedSpec, group: str, g: float, factor: float = 1.0) -> str:
+    """Extra preparation damping of translation and rotation at rate `factor` x
+    `prep_damping` / t_g.
 
     Translation alone is not enough: without rolling resistance, grains keep spinning
     after cohesion comes in (seen on Bennu: rotational energy 700 times the
     translational, about 10 % of the impactor's), so rotation is damped too.
     """
-    rate = bed.protocol.prep_damping / bed.grain_time(g)
+    rate = factor * bed.protocol.prep_damping / bed.grain_time(g)
     m = bed.disc_mass(bed.r_mean)
     b = rate * m  # drag [kg/s]: rate = b / m
     b_rot = rate * 0.5 * m * bed.r_mean**2  # rate = b_rot / I, I = m r^2 / 2
@@ -666,6 +667,7 @@ def relax_bed(
     bed: BedSpec,
     numerics: Numerics,
     *,
+    stiffen_chunks: int = 0,
     root: Path | None = None,
     progress: Progress | None = None,
 ) -> Stage:
@@ -678,6 +680,12 @@ def relax_bed(
     first relaxes to rest under the protocol (damped rounds and the undamped hold of
     `_relax_to_rest`). The packing and the grain arrangement stay those of the parent: the
     arms compare the same initial beds.
+
+    Switched at once, a law 6 times stiffer makes every held overlap push 6 times harder:
+    a cohesive bed springs apart and its bonds keep it dilated (measured: packing 0.787 to
+    0.70 at the Moon). With `stiffen_chunks` > 0 the law goes from the parent's to
+    `bed.material` in that many geometric steps of E and eta_n0 over `Protocol.gravity_ramp`
+    t_g x 4, damped, before the rest rounds, so the overlaps shrink quasi-statically.
     """
     g = parent.g
     gamma_s = parent.gamma_s
@@ -686,6 +694,27 @@ def relax_bed(
     rest_lines, rest_steps = _relax_to_rest(
         bed, g, dt, "mobile", D.steps(pr.relax_max * bed.grain_time(g), dt)
     )
+    stiffen, stiffen_steps = [], 0
+    if stiffen_chunks > 0:
+        old = parent.info["bed"]["material"]
+        e0, eta0 = float(old["youngs_modulus"]), float(old["eta_n0"])
+        e1, eta1 = bed.material.youngs_modulus, bed.material.eta_n0
+        n = D.steps(4 * pr.gravity_ramp * bed.grain_time(g) / stiffen_chunks, dt)
+        for k in range(1, stiffen_chunks + 1):
+            f = k / stiffen_chunks
+            law = dataclasses.replace(
+                bed,
+                material=dataclasses.replace(
+                    bed.material, youngs_modulus=e0 * (e1 / e0) ** f, eta_n0=eta0 * (eta1 / eta0) ** f
+                ),
+            )
+            stiffen += [
+                f"pair_coeff * * {D.contact_model(law, gamma_s)}",
+                "unfix floor",
+                f"fix floor all wall/gran granular {D.contact_model(law, 0.0)} yplane 0.0 NULL",
+                f"run {n}",
+            ]
+        stiffen_steps = n * stiffen_chunks
 
     def build(path: Path) -> tuple[str, int]:
         deck = "\n".join(
@@ -700,15 +729,18 @@ def relax_bed(
                 f"timestep {D.fmt(dt)}",
                 D.kinetic_energy_vars("mobile"),
                 D.thermo(2000),
+                *stiffen,
                 rest_lines,
             ]
         )
-        return deck, rest_steps
+        return deck, stiffen_steps + rest_steps
 
     def finish(path: Path) -> dict:
-        return {**_bed_results(path, bed, g), "dt": dt}
+        return {**_bed_results(path, bed, g), "dt": dt, "stiffen_steps": stiffen_steps}
 
     record = {**_bed_record(bed, numerics), "parent": parent.key, "g": g, "gamma_s": gamma_s, "relaxed": True}
+    if stiffen_chunks > 0:  # new option: in the key only when used, so older stages stay valid
+        record["stiffen_chunks"] = stiffen_chunks
     return _stage("relax", record, build, finish, numerics, root, progress)
 
 
@@ -1237,14 +1269,18 @@ def run_tensile(
 ) -> Stage:
     """Pull the top layer of the parent bed up (ramped to `spec.speed`), the bottom fixed.
 
-    Gravity acts only on the grains between the layers, so the recorded force on the pulled
-    layer is net of its weight. Output `tensile.csv`: `t` (s), `displacement` (m),
-    `force` (downward pull of the bed on the layer, averaged over the interval, N; the
-    initial value is the weight of the grains below resting on it, negative),
-    `stress` = force / (W L) (Pa, the physical tensile stress across the bed width W),
-    `stress_paper` = force / (W 2 r_mean) (Pa, the paper's normalisation, which is the
-    physical stress only when L = 2 r_mean). `peak_stress` is the largest tensile
-    (positive) stress, NaN when the record never turns tensile (no cohesion measured).
+    Under the paper's protocol (`spec.unload` 0) gravity acts only on the grains between
+    the layers, so the recorded force on the pulled layer is net of its weight. With
+    `spec.unload` > 0 gravity is first ramped to zero on the whole bed (`TensileSpec`),
+    and the pull measures the bonds alone. Output `tensile.csv`: `t` (s, from the start
+    of the pull), `displacement` (m), `force` (downward pull of the bed on the layer,
+    averaged over the interval, N; under gravity it starts as the weight of the layer
+    resting on the grains below, negative), `stress` = force / (W L) (Pa, the physical
+    tensile stress across the bed width W), `stress_paper` = force / (W 2 r_mean) (Pa, the
+    paper's normalisation, which is the physical stress only when L = 2 r_mean).
+    `peak_stress` is the largest tensile (positive) stress, NaN when the record never
+    turns tensile (no cohesion measured). `contacts_loaded`, `contacts_unloaded`,
+    `contacts_end`: grain contacts at the start, when the pull starts, and at the end.
     """
     g = parent.g
     gamma_s = parent.gamma_s
@@ -1257,8 +1293,46 @@ def run_tensile(
     total = D.steps(t_ramp + (spec.distance - spec.ramp) / spec.speed, dt)
     every = max(1, total // spec.samples)
     v, tr = D.fmt(spec.speed), D.fmt(t_ramp)
+    unloaded = spec.unload > 0
+    n_unload = D.steps(spec.unload * bed.grain_time(g), dt) if unloaded else 0
+    n_hold = D.steps(bed.grain_time(g), dt) if unloaded else 0
 
     def build(path: Path) -> tuple[str, int]:
+        if unloaded:
+            # Every mobile grain loses its weight slowly and damped, then the layer is
+            # frozen where the unloaded bed put it.
+            load = [
+                f"variable gnow equal ternary(step<{n_unload},{D.fmt(g)}*(1-step/{n_unload}),0)",
+                "fix grav mobile gravity v_gnow vector 0 -1 0",
+                "fix nve mobile nve/sphere disc",
+                # Overdamped (10 / t_g): at zero gravity nothing brings a moving grain back.
+                _damping_fix(bed, "mobile", g, factor=10.0),
+                "fix twod all enforce2d",
+                f"timestep {D.fmt(dt)}",
+                "run 0 post no",
+                'print "$(v_ncon:%.17g)" file contacts.txt screen no',
+                f"run {n_unload}",
+                f"run {n_hold}",
+                'print "$(v_ncon:%.17g)" append contacts.txt screen no',
+                _undamp(),
+                "unfix grav",
+                "unfix nve",
+                # Quench what motion is left: the unloaded bed is at (cohesive) equilibrium,
+                # and a grain drifting at zero gravity would hit the layer later.
+                "velocity mobile set 0 0 0",
+                "set group mobile omega 0 0 0",
+                "fix nve middle nve/sphere disc",
+                "reset_timestep 0",
+            ]
+        else:
+            load = [
+                f"fix grav middle gravity {D.fmt(g)} vector 0 -1 0",
+                "fix nve middle nve/sphere disc",
+                "fix twod all enforce2d",
+                "run 0 post no",
+                'print "$(v_ncon:%.17g)" file contacts.txt screen no',
+                'print "$(v_ncon:%.17g)" append contacts.txt screen no',
+            ]
         deck = "\n".join(
             [
                 "# drft DEM stage: tensile test",
@@ -1267,22 +1341,25 @@ def run_tensile(
                 "group top variable istop",
                 "group top intersect top mobile",
                 "group middle subtract mobile top",
-                f"fix grav middle gravity {D.fmt(g)} vector 0 -1 0",
-                "fix nve middle nve/sphere disc",
+                # Grain-grain contacts (contact/atom counts each one at both grains).
+                "compute cn mobile contact/atom",
+                "compute ncons mobile reduce sum c_cn",
+                "variable ncon equal c_ncons/2",
+                D.kinetic_energy_vars("middle"),
+                D.thermo(every * 10),
+                *load,
                 f"timestep {D.fmt(dt)}",  # before `fix move`, which forbids changing it
                 f"variable tp equal step*{D.fmt(dt)}",
                 f"variable py equal ternary(v_tp<{tr},0.5*{v}*v_tp*v_tp/{tr},{D.fmt(spec.ramp)}+{v}*(v_tp-{tr}))",
                 f"variable pv equal ternary(v_tp<{tr},{v}*v_tp/{tr},{v})",
                 "fix mv top move variable NULL v_py NULL NULL v_pv NULL",
-                "fix twod all enforce2d",
-                D.kinetic_energy_vars("middle"),
                 "compute tf top reduce sum fy",
                 f"fix avg all ave/time 1 {every} {every} c_tf file tensile.txt",
-                D.thermo(every * 10),
                 f"run {total}",
+                'print "$(v_ncon:%.17g)" append contacts.txt screen no',
             ]
         )
-        return deck, total
+        return deck, n_unload + n_hold + total
 
     def finish(path: Path) -> dict:
         raw = np.loadtxt(path / "tensile.txt", ndmin=2, comments="#")
@@ -1304,6 +1381,7 @@ def run_tensile(
         table.to_csv(path / "tensile.csv", index=False, float_format="%.9g")
         peak = float(table["force"].max())
         tensile = peak > 0
+        contacts = [float(x) for x in (path / "contacts.txt").read_text().split()]
         return {
             "dt": dt,
             "layer": layer,
@@ -1314,7 +1392,19 @@ def run_tensile(
             "peak_displacement": float(table["displacement"].iloc[int(table["force"].idxmax())]),
             "initial_force": float(table["force"].iloc[0]),
             "final_force": float(table["force"].iloc[-1]),
+            "contacts_loaded": contacts[0],
+            "contacts_unloaded": contacts[1],
+            "contacts_end": contacts[2],
+            "unload_steps": n_unload + n_hold,
         }
 
-    record = {**_bed_record(bed, numerics), "parent": parent.key, "g": g, "gamma_s": gamma_s, "tensile": spec}
+    # The paper's protocol keeps its stage key from before `unload` existed.
+    tensile = {k: w for k, w in as_record(spec).items() if k != "unload" or unloaded}
+    record = {
+        **_bed_record(bed, numerics),
+        "parent": parent.key,
+        "g": g,
+        "gamma_s": gamma_s,
+        "tensile": tensile,
+    }
     return _stage("tensile", record, build, finish, numerics, root, progress)

@@ -69,6 +69,13 @@ __all__ = ["ReferencePlan", "REFERENCE_PLAN", "plan_tasks", "run_reference", "ex
 DATA_DIR = Path(__file__).resolve().parent / "data"
 
 
+#: Grain times over which the unloaded tensile test ramps gravity to zero [t_g].
+TENSILE_UNLOAD = 2.0
+#: The unloaded test's pull: no weight to unload first, so 20 um (a bond fails within
+#: ~0.1 um of unloading) with a 2 um ramp.
+TENSILE_UNLOADED = {"distance": 2e-5, "ramp": 2e-6}
+
+
 @dataclass(frozen=True)
 class ReferencePlan:
     """What the bundled reference contains.
@@ -93,7 +100,8 @@ class ReferencePlan:
             with a cohesionless disc-grain contact.
         plates: (gravity, gamma_s [J/m^2], top depths [m], plate Froude numbers
             v / sqrt(g h) [-]) per series of `PlateSpec` runs (default height 10 mm).
-        tensile: (gravity name, gamma_s [J/m^2], speed [m/s]) of the tensile tests.
+        tensile: (gravity name, gamma_s [J/m^2], speed [m/s], unload [t_g]) of the tensile
+            tests (`TensileSpec`; unload 0 is the paper's test under gravity).
         t_max: impact run length, in sqrt(a/g), at every gravity.
     """
 
@@ -113,10 +121,16 @@ class ReferencePlan:
         ("earth", 0.0, (7e-3,), (0.5, 1.0, 1.5)),
     )
     t_max: float = 5.0
-    tensile: tuple[tuple[str, float, float], ...] = (
-        # (gravity, gamma_s [J/m^2], pulling speed [m/s]); gamma_s 0 is the cohesionless
-        # control (it must give no tensile peak); two speeds check speed independence.
-        *(("earth", gs, v) for gs in (0.0, 0.1, 1.0, 10.0) for v in (3e-5, 1e-4)),
+    tensile: tuple[tuple[str, float, float, float], ...] = (
+        # (gravity, gamma_s [J/m^2], pulling speed [m/s], unload [t_g]); gamma_s 0 is the
+        # cohesionless control (it must give no tensile peak); two speeds check speed
+        # independence. First the unloaded test (it measures the bonds), then the paper's
+        # test under gravity (it measures the unloading of the column's weight).
+        *(("earth", gs, v, TENSILE_UNLOAD) for gs in (0.0, 0.1, 1.0, 10.0) for v in (3e-5, 1e-4)),
+        *(("earth", gs, v, 0.0) for gs in (0.0, 0.1, 1.0, 10.0) for v in (3e-5, 1e-4)),
+        # A third, slower speed for the unloaded test (measured: gamma_s 10 differs by 3x
+        # between the first two).
+        *(("earth", gs, 1e-5, TENSILE_UNLOAD) for gs in (0.0, 0.1, 1.0, 10.0)),
     )
 
     def gamma_s(self, gravity: str, bennu_gamma: float) -> float:
@@ -224,8 +238,12 @@ def _tasks(plan: ReferencePlan, r: _Graph) -> Iterator[tuple[str, StageCall]]:
         )
         return StageCall(run_impact, bed, (spec, plan.numerics, imp), {"keep_history": False})
 
-    def tensile(gravity: str, gs: float, v: float) -> StageCall:
-        return StageCall(run_tensile, r.bed(gravity, gs), (plan.bed, plan.numerics, TensileSpec(speed=v)))
+    def tensile(gravity: str, gs: float, v: float, unload: float) -> StageCall:
+        spec = TensileSpec(speed=v, unload=unload, **(TENSILE_UNLOADED if unload > 0 else {}))
+        return StageCall(run_tensile, r.bed(gravity, gs), (plan.bed, plan.numerics, spec))
+
+    def tensile_label(gravity: str, gs: float, v: float, unload: float) -> str:
+        return f"tensile {gravity} gamma {gs} v {v:g}" + (f" unload {unload:g}" if unload > 0 else "")
 
     def plate(gravity: str, gs: float, depth: float, fr: float) -> StageCall:
         h = PlateSpec(speed=1.0).height
@@ -259,9 +277,9 @@ def _tasks(plan: ReferencePlan, r: _Graph) -> Iterator[tuple[str, StageCall]]:
                     f"impact {gravity} bennu-gamma {gb} loc {loc0} L {length:g}",
                     impact(gravity, gb, loc0, length),
                 )
-    for gravity, gs, v in plan.tensile:
+    for gravity, *test in plan.tensile:
         if gravity != "bennu":
-            yield f"tensile {gravity} gamma {gs} v {v:g}", tensile(gravity, gs, v)
+            yield tensile_label(gravity, *test), tensile(gravity, *test)
     plates = [(gravity, gs, d, fr) for gravity, gs, depths, frs in plan.plates for d in depths for fr in frs]
     for gravity, gs, d, fr in plates:
         if gravity != "bennu":
@@ -271,9 +289,9 @@ def _tasks(plan: ReferencePlan, r: _Graph) -> Iterator[tuple[str, StageCall]]:
     for gb in rest_gammas:
         for gravity in ("earth", "moon", "bennu"):
             yield f"impact {gravity} bennu-gamma {gb} loc {loc0}", impact(gravity, gb, loc0)
-    for gravity, gs, v in plan.tensile:
+    for gravity, *test in plan.tensile:
         if gravity == "bennu":
-            yield f"tensile {gravity} gamma {gs} v {v:g}", tensile(gravity, gs, v)
+            yield tensile_label(gravity, *test), tensile(gravity, *test)
     for gravity, gs, d, fr in plates:
         if gravity == "bennu":
             yield f"plate {gravity} gamma {gs} depth {d:g} Fr {fr:g}", plate(gravity, gs, d, fr)
@@ -401,31 +419,9 @@ def export_reference(
             traj.append(t)
             impacts.append({**impact_record(st), "arm": arms[st.key]})
         elif st.kind == "plate":
-            run_id = f"plate-{st.key}"
-            t = pd.read_csv(st.path / "plate.csv")
-            t.insert(0, "run_id", run_id)
+            row, t = plate_row(st)
             plates.append(t)
-            spec = i["plate"]
-            plate_rows.append(
-                {
-                    "run_id": run_id,
-                    "bed_id": i["parent"],
-                    "gravity": gravity_name(st.g),
-                    "g": st.g,
-                    "gamma_s": st.gamma_s,
-                    "speed": spec["speed"],
-                    "height": spec["height"],
-                    "top_depth": spec["top_depth"],
-                    "distance": float(t["displacement"].iloc[-1]),
-                    "ramp": spec["ramp"],
-                    "plate_froude": i["plate_froude"],
-                    "length": i["bed"]["length"],
-                    "steady_rows": i["steady_rows"],
-                    "dt": i["dt"],
-                    "rows": i["rows"],
-                    "wall_s": i["wall_s"],
-                }
-            )
+            plate_rows.append(row)
         elif st.kind == "tensile":
             run_id = f"tensile-{st.key}"
             t = pd.read_csv(st.path / "tensile.csv")
@@ -441,6 +437,8 @@ def export_reference(
                     "g": st.g,
                     "gamma_s": st.gamma_s,
                     "speed": spec["speed"],
+                    "protocol": "unloaded" if spec.get("unload", 0.0) > 0 else "paper",
+                    "unload": spec.get("unload", 0.0),
                     "layer": i["layer"],
                     # No tensile peak is stored as "nan" (strict JSON): NaN in the table.
                     "peak_force": float(i["peak_force"]),
@@ -450,6 +448,10 @@ def export_reference(
                     "length": i["bed"]["length"],
                     "initial_force": float(t["force"].iloc[0]),
                     "final_force": float(t["force"].iloc[-1]),
+                    **{
+                        k: i.get(k, math.nan)
+                        for k in ("contacts_loaded", "contacts_unloaded", "contacts_end")
+                    },
                     "dt": i["dt"],
                     "rows": i["rows"],
                     "wall_s": i["wall_s"],
@@ -598,6 +600,34 @@ def impact_record(st: Stage) -> dict:
         "bed_rest_rms": i["bed_rest_rms"],
         "wall_s": i["wall_s"],
     }
+
+
+def plate_row(st: Stage) -> tuple[dict, pd.DataFrame]:
+    """A plate stage's row of `plate_runs.csv` and its record (`plate.csv` with `run_id`)."""
+    i = st.info
+    run_id = f"plate-{st.key}"
+    t = pd.read_csv(st.path / "plate.csv")
+    t.insert(0, "run_id", run_id)
+    spec = i["plate"]
+    row = {
+        "run_id": run_id,
+        "bed_id": i["parent"],
+        "gravity": gravity_name(st.g),
+        "g": st.g,
+        "gamma_s": st.gamma_s,
+        "speed": spec["speed"],
+        "height": spec["height"],
+        "top_depth": spec["top_depth"],
+        "distance": float(t["displacement"].iloc[-1]),
+        "ramp": spec["ramp"],
+        "plate_froude": i["plate_froude"],
+        "length": i["bed"]["length"],
+        "steady_rows": i["steady_rows"],
+        "dt": i["dt"],
+        "rows": i["rows"],
+        "wall_s": i["wall_s"],
+    }
+    return row, t
 
 
 def guard_bundled(out: Path, tables: list[str], kept: set[str], root: Path) -> None:

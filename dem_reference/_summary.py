@@ -111,7 +111,8 @@ def _read_json(path: Path, parameter: str) -> dict:
 def load_reference(data_dir: Path, *, parameter: str = "data_dir") -> dict:
     """The bundled tables as DataFrames (empty ones for tables with no rows) plus provenance;
     the DEM maps under `map_runs`, `map_trajectories`, `map_provenance`; the arms experiment
-    under `arm_runs`, `arm_trajectories`, `arm_beds`, `arm_provenance`.
+    under `arm_runs`, `arm_trajectories`, `arm_beds`, `arm_plate_runs`,
+    `arm_plate_records`, `arm_provenance`.
 
     Run tables get `bond_dem` (`bond_dem_values`) in place of an older `bond`.
 
@@ -139,7 +140,7 @@ def load_reference(data_dir: Path, *, parameter: str = "data_dir") -> dict:
         out[name] = _read_csv(data_dir / "maps" / f"{name}.csv", parameter)
     out["map_provenance"] = _read_json(data_dir / "maps" / "provenance.json", parameter)
     # The arms experiment (`drft dem arms`), exported on its own into arms/.
-    for name in ("arm_runs", "arm_trajectories", "arm_beds"):
+    for name in ("arm_runs", "arm_trajectories", "arm_beds", "arm_plate_runs", "arm_plate_records"):
         out[name] = _read_csv(data_dir / "arms" / f"{name}.csv", parameter)
     out["arm_provenance"] = _read_json(data_dir / "arms" / "provenance.json", parameter)
     for name in _BOND_TABLES:

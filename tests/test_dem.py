@@ -93,6 +93,34 @@ def test_gravity_cohesion_impact_plate_tensile(tiny):
     # most the damping's noise floor, far below the cohesive bed's.
     dry = dem.run_tensile(earth, bed, num, dem.TensileSpec(speed=0.01, distance=5e-6, ramp=1e-6), root=root)
     assert math.isnan(dry.info["peak_stress"]) or 0 < dry.info["peak_stress"] < 0.1 * ten.info["peak_stress"]
+    # The paper's protocol keeps its stage key from before the unloaded test existed.
+    assert "unload" not in ten.info["tensile"]
+
+
+def test_unloaded_tensile_measures_the_bonds(tiny):
+    root, bed, num, earth = tiny
+    coh = dem.add_cohesion(earth, bed, num, gamma_s=1.0, root=root)
+    spec = dem.TensileSpec(speed=1e-4, distance=1e-5, ramp=1e-6, unload=2.0)
+    ten = dem.run_tensile(coh, bed, num, spec, root=root)
+    dry = dem.run_tensile(earth, bed, num, spec, root=root)
+    for st in (ten, dry):
+        i = st.info
+        # The weight is gone before the pull: the layer starts almost unloaded (under
+        # gravity it carries the whole column), and unloading opens contacts, never adds.
+        assert abs(i["initial_force"]) < 0.1 * bed.disc_mass(bed.r_mean) * 9.81 * bed.n_grains / 2
+        assert i["contacts_unloaded"] <= i["contacts_loaded"]
+        assert i["tensile"]["unload"] == 2.0
+    # The bonds hold the layer (the pull-off 4 pi gamma_s R is 7.5e-3 N a contact); the
+    # cohesionless control is the contact damping alone, two orders of magnitude below.
+    assert ten.info["peak_force"] > 5e-3
+    assert math.isnan(dry.info["peak_force"]) or dry.info["peak_force"] < 0.05 * ten.info["peak_force"]
+    # The cohesive bed keeps most contacts through the unloading; the dry one loses them.
+    assert (
+        ten.info["contacts_unloaded"] / ten.info["contacts_loaded"]
+        > dry.info["contacts_unloaded"] / dry.info["contacts_loaded"]
+    )
+    with pytest.raises(drft.ParameterError, match="unload"):
+        dem.TensileSpec(unload=-1.0)
 
 
 def test_lammps_error_becomes_dem_error_and_no_stage_looks_complete(tiny, tmp_path):
@@ -448,3 +476,26 @@ def test_export_records_groups_rest_arms_and_control_divergence(tiny, tmp_path):
     assert prov["classifier"] == drft.CLASSIFIER_VERSION and "out_of_plane_length" in prov
     text = (tmp_path / "data" / "provenance.json").read_text()
     json.loads(text, parse_constant=lambda c: (_ for _ in ()).throw(ValueError(c)))  # strict JSON
+
+
+@pytest.mark.slow
+def test_gradual_stiffening_keeps_a_cohesive_bed_packed(tiny):
+    # The Bond-matched Moon bed of the arms (Bennu gamma_s 0.1 at Earth: 15646 J/m^2),
+    # mapped by similarity, then given the paper's E (6 times stiffer). Switched at once
+    # the held overlaps push the bed apart and the bonds keep it so (measured here: packing
+    # 0.769 to 0.649, not at rest; 0.787 to 0.70 on the reference bed); in 20 geometric
+    # steps it keeps its packing.
+    import dataclasses
+
+    from dem_reference._pipeline import similar_material
+
+    root, bed, num, earth = tiny
+    coh = dem.add_cohesion(earth, bed, num, gamma_s=0.1 * 9.81 / drft.GRAVITY["bennu"], root=root)
+    soft = dataclasses.replace(bed, material=similar_material(bed.material, 9.81, 1.625))
+    moon = dem.similar_bed(coh, soft, num, g=1.625, root=root)
+    stiff = dataclasses.replace(soft, material=dataclasses.replace(soft.material, youngs_modulus=64e9))
+    st = dem.relax_bed(moon, stiff, num, stiffen_chunks=20, root=root)
+    assert st.info["at_rest"]
+    assert st.info["packing_fraction"] == pytest.approx(moon.info["packing_fraction"], rel=0.02)
+    assert abs(st.info["surface_height"] - moon.info["surface_height"]) < bed.r_mean
+    assert st.info["stiffen_steps"] > 0

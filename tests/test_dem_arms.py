@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import math
@@ -28,9 +29,19 @@ def tiny_arms(tmp_path_factory):
         locations=(0.3, 0.7),
         cells=(("A0", "moon", 0.0), ("A1", "moon", 0.0), ("A2", "moon", 0.0), ("A4", "moon", 0.0)),
         t_max=0.4,
+        plates=(("A4", "moon", 0.0, (1e-3,), (1.5,)),),
+        plate_height=0.004,
     )
-    failures = dem.run_arms(plan, root=root, log=lambda s: None)
-    prov = dem.export_arms(plan, root=root, out=out)
+    # A replication on another bed seed, as ARM_PLAN_SEED is of ARM_PLAN.
+    seed2 = dataclasses.replace(
+        plan,
+        name="seed2",
+        bed=dataclasses.replace(bed, seed=bed.seed + 1),
+        cells=(("A0", "moon", 0.0),),
+        plates=(),
+    )
+    failures = dem.run_arms([plan, seed2], root=root, log=lambda s: None)
+    prov = dem.export_arms([plan, seed2], root=root, out=out)
     return plan, root, out, failures, prov
 
 
@@ -55,6 +66,43 @@ def test_arm_plan_rejects_bad_cells():
         dem.ArmPlan(cells=(("A9", "moon", 0.0),))
     with pytest.raises(ParameterError, match="earth"):
         dem.ArmPlan(cells=(("A0", "earth", 0.0),))
+    with pytest.raises(ParameterError, match="name"):
+        dem.ArmPlan(name="two words")
+    with pytest.raises(ParameterError, match="relax_length"):
+        dem.ArmPlan(relax_length=0.0)
+    with pytest.raises(ParameterError, match="plates"):
+        dem.ArmPlan(plates=(("A4", "moon", 0.0, (), (0.05,)),))
+    with pytest.raises(ParameterError, match="plans"):
+        dem.arm_tasks([dem.ARM_PLAN, dem.ARM_PLAN])
+    with pytest.raises(ParameterError, match="series"):
+        dem.arm_tasks(dem.ARM_PLANS, series=("nope",))
+
+
+def test_replications_share_what_they_should():
+    # The seed replication pours its own bed; the L replication re-equilibrates the main
+    # bed at L = 2 r_mean (the reference's L variant, the same cache stage).
+    main, seed, length, stiffen = (_ArmGraph(p) for p in dem.ARM_PLANS)
+    assert seed.earth(0.0).args[0].seed != main.earth(0.0).args[0].seed
+    call = length.earth(0.0)
+    assert call.fn is dem.relax_bed and call.parent.fn is dem.settle_bed
+    assert call.args[0].length == pytest.approx(2 * dem.ARM_PLAN.bed.r_mean)
+    ref_l = [c for label, c in dem.plan_tasks() if label.startswith("impact earth bennu-gamma 0.0 loc 0.3 L")]
+    assert ref_l and ref_l[0].parent.fn is dem.relax_bed and ref_l[0].parent.args[0] == call.args[0]
+    # The L series' A4 Moon bed is the paper's ramp of that bed, under the L = 2 r_mean law.
+    bed, spec = length.member_bed(dem.ARMS["A4"], "moon", 0.0)
+    assert bed.fn is dem.ramp_gravity and bed.parent is call and spec.length == call.args[0].length
+    # The stiffening series shares the main series' Earth members and A0, A2 cells, and
+    # relaxes A1 and A12 in steps.
+    assert (
+        stiffen.member_bed(dem.ARMS["A0"], "moon", 0.1)[0].args
+        == main.member_bed(dem.ARMS["A0"], "moon", 0.1)[0].args
+    )
+    a1 = stiffen.member_bed(dem.ARMS["A1"], "moon", 0.1)[0]
+    assert a1.fn is dem.relax_bed and a1.kwargs == {"stiffen_chunks": 20}
+    assert main.member_bed(dem.ARMS["A1"], "moon", 0.1)[0].kwargs == {}
+    labels = [label for label, _ in dem.arm_tasks(dem.ARM_PLANS)]
+    assert len(labels) == len(set(labels))
+    assert all(label.endswith("series L2r") for label, _ in dem.arm_tasks(dem.ARM_PLANS, series=("L2r",)))
 
 
 def test_paper_protocol_beds_follow_the_papers_schedule():
@@ -78,8 +126,22 @@ def test_arms_run_export_and_the_null_arm_collapses(tiny_arms):
     assert failures == []
     assert prov["missing"] == []
     runs = pd.read_csv(out / "arm_runs.csv")
-    assert len(runs) == len(plan.locations) * (1 + len(plan.cells))
+    n = len(plan.locations)
+    assert len(runs) == n * (1 + len(plan.cells)) + n * 2
+    # Every row says which bed it comes from; the replication has its own Earth member.
+    assert runs.groupby("series")["seed"].nunique().to_dict() == {"main": 1, "seed2": 1}
+    assert runs.loc[runs["series"] == "seed2", "seed"].iloc[0] == plan.bed.seed + 1
+    assert set(runs.loc[runs["series"] == "seed2", "arm"]) == {"earth", "A0"}
     json.loads((out / "provenance.json").read_text())  # strict JSON
+    assert set(prov["plans"]) == {"main", "seed2"} and prov["plates"] == 1
+    # The plate series runs in the A4 Moon bed, the impacts' own bed.
+    plates = pd.read_csv(out / "arm_plate_runs.csv")
+    records = pd.read_csv(out / "arm_plate_records.csv")
+    beds = pd.read_csv(out / "arm_beds.csv")
+    assert plates[["series", "arm", "gravity"]].values.tolist() == [["main", "A4", "moon"]]
+    assert plates["plate_froude"].iloc[0] == pytest.approx(1.5)
+    assert plates["bed_id"].iloc[0] in set(beds.loc[beds["stage"] == "ramp", "bed_id"])
+    assert (records.loc[records["steady"], "stress_x"] > 0).mean() > 0.5
     # Another cache lacks these runs: exporting from it would drop them.
     with pytest.raises(dem.DemError, match="would drop"):
         dem.export_arms(plan, root=out.parent / "empty-cache", out=out)
@@ -91,7 +153,13 @@ def test_arms_run_export_and_the_null_arm_collapses(tiny_arms):
     assert ((obs["dissipated"] > 0) & (obs["dissipated"] < 1.5)).all()
     assert (obs["force_peak"] > 1).all()
     diffs = dem_arms.paired_differences(obs)
-    depth = diffs[diffs["observable"] == "depth"].set_index("arm")
+    every = diffs[diffs["observable"] == "depth"]
+    # A0 is the null control on both beds, and the pool holds both beds' pairs.
+    a0 = every[every["arm"] == "A0"].set_index("series")
+    assert set(a0.index) == {"main", "seed2", "main+seed2"}
+    assert a0.loc["main+seed2", "n"] == 2 * n
+    assert (a0["mean_difference"].abs() < 1e-6).all()
+    depth = every[every["series"] == "main"].set_index("arm")
     # A0 is the null control: the same equations in scaled variables, round-off only.
     assert abs(depth.loc["A0", "mean_difference"]) < 1e-6
     # A1 and A4 change the contact law between gravities: their twins differ.
@@ -105,6 +173,7 @@ def test_arms_run_export_and_the_null_arm_collapses(tiny_arms):
     study = dem_arms.arms_study({"arm_runs": runs, "arm_trajectories": traj})
     assert set(study["bands"]["arm"]) == {"earth", "A0", "A1", "A2", "A4"}
     assert (study["bands"]["n"] == len(plan.locations)).all()
+    assert set(study["bands"]["series"]) == {"main", "seed2"}
     assert set(study["model"]["coefficients"]) == {"paper default"}
     assert study["verdict"][0].startswith("No Bond-matched cell")
 
@@ -203,3 +272,42 @@ def test_paper_verdict_reads_the_arms():
     assert "not computed" in dem_arms.paper_verdict(_diff_rows({("A0", 0.1): 0.5}))
     # Bonferroni over depth and run-out: p = 0.04 is not enough for either.
     assert "not supported" in dem_arms.paper_verdict(_diff_rows({("A4", 0.1): 0.04, ("A4", 0.0): 0.6}))
+
+
+def test_null_divergence_finds_when_twins_part():
+    # Two A0 twins (Earth and Moon, scaled) whose depths part as 1e-9 exp(10 tau) a: they
+    # cross 1e-6 a at tau = ln(1e3) / 10 and 1e-2 a at ln(1e7) / 10, on the 0.01 grid.
+    a = 0.0125
+    rows, traj = [], []
+    tau = np.arange(0, 3.0 + 1e-9, 0.01)
+    for arm, gravity, g in (("earth", "earth", 9.81), ("A0", "moon", 1.625)):
+        rid = f"impact-{arm}"
+        rows.append(
+            {
+                "run_id": rid,
+                "arm": arm,
+                "gravity": gravity,
+                "g": g,
+                "bennu_gamma_s": 0.0,
+                "location": 0.3,
+                "radius": a,
+            }
+        )
+        sep = 1e-9 * np.exp(10 * tau) if arm == "A0" else 0.0
+        traj.append(
+            pd.DataFrame(
+                {
+                    "run_id": rid,
+                    "t": tau * math.sqrt(a / g),
+                    "x": 0.01 + 0 * tau,
+                    "z": a * (1 - 0.1 * tau + sep),
+                }
+            )
+        )
+    d = dem_arms.null_divergence(pd.DataFrame(rows), pd.concat(traj))
+    assert len(d) == 1 and d["series"].iloc[0] == "main"
+    assert d["tau_1e-06"].iloc[0] == pytest.approx(math.log(1e3) / 10, abs=0.011)
+    assert d["tau_0.01"].iloc[0] == pytest.approx(math.log(1e7) / 10, abs=0.011)
+    assert d["max_separation"].iloc[0] == pytest.approx(1e-9 * math.exp(30), rel=1e-9)
+    (line,) = dem_arms.divergence_verdict(d)
+    assert "1 of 1 pairs" in line and "not reproducible" in line

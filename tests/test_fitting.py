@@ -55,6 +55,32 @@ def test_tensile_table_puts_paper_values_beside():
     assert len(PAPER_ALPHA_LAMBDA) == 4
 
 
+def test_tensile_table_keeps_protocols_apart_with_their_control():
+    rows = [
+        # protocol, gamma_s, speed, peak_stress [Pa], peak_force, initial_force, final_force [N]
+        ("unloaded", 0.0, 3e-5, 0.005, 8e-4, -1.6, 0.0),
+        ("unloaded", 0.0, 1e-4, 0.009, 1.4e-3, -1.6, 0.0),
+        ("unloaded", 1.0, 3e-5, 1.00, 0.16, -1.5, 0.001),
+        ("unloaded", 1.0, 1e-4, 1.20, 0.19, -1.5, 0.05),
+        ("paper", 1.0, 3e-5, np.nan, np.nan, -64.0, -18.0),
+    ]
+    df = pd.DataFrame(
+        rows,
+        columns=["protocol", "gamma_s", "speed", "peak_stress", "peak_force", "initial_force", "final_force"],
+    ).assign(gravity="earth")
+    t = tensile_table(df).set_index(["protocol", "gamma_s"])
+    u = t.loc[("unloaded", 1.0)]
+    assert u["sigma_dem"] == pytest.approx(1.1) and u["sigma_dem_err"] == pytest.approx(0.1)
+    assert u["speed_independent"]  # half-range 0.1 / 1.1 = 9 % of the mean, within 10 %
+    assert u["sigma_control"] == pytest.approx(0.007)
+    # The second run ends at 0.05 N of a 0.19 N peak: not separated, the peak a lower bound.
+    assert not u["separated"]
+    assert t.loc[("unloaded", 0.0), "separated"]
+    # Under gravity the cohesive run never turned tensile, and it has no control here.
+    p = t.loc[("paper", 1.0)]
+    assert p["tensile"] == 0 and np.isnan(p["sigma_dem"]) and np.isnan(p["sigma_control"])
+
+
 def test_plate_figure_line_goes_through_noise_free_runs():
     from analysis.figures import plate_fits
 
