@@ -427,7 +427,8 @@ def _summary(args) -> int:
     print(
         f"plates: {summary['plates']} runs; tensile tests: {summary['tensile_tests']}; "
         f"DEM map impacts: {summary['map_impacts']} ({len(summary['map_missing'])} more in the map plans); "
-        f"arm impacts: {summary['arm_impacts']} ({len(summary['arm_missing'])} more in the arms plan)"
+        f"arm impacts: {summary['arm_impacts']} in series {', '.join(summary['arm_series']) or '-'} and "
+        f"{summary['arm_plates']} arm plate runs ({len(summary['arm_missing'])} more in the arms plans)"
     )
     rest = ", ".join(f"{e:.3f} at {v} m/s" for v, e in summary["restitution"].items())
     print(

@@ -310,7 +310,12 @@ class _ArmGraph:
             else:
                 call = StageCall(similar_bed, earth, (spec, p.numerics), {"g": g})
                 if arm.paper_e:  # a stiffer law than similarity: relax the mapped bed under it
-                    kw = {"stiffen_chunks": p.stiffen_chunks} if p.stiffen_chunks else {}
+                    # The mapped bed holds the overlaps of the similarity law at g (A0's).
+                    kw = (
+                        {"stiffen_chunks": p.stiffen_chunks, "soft_material": arm_material(p, ARMS["A0"], g)}
+                        if p.stiffen_chunks
+                        else {}
+                    )
                     call = StageCall(relax_bed, call, (spec, p.numerics), kw)
             self._beds[key] = call
         return self._beds[key], spec
@@ -490,7 +495,7 @@ def export_arms(
                 traj.append(t)
     beds = []
     for st in memo.values():
-        if isinstance(st, Stage) and st.kind != "impact":
+        if isinstance(st, Stage) and st.kind not in ("impact", "plate"):
             i = st.info
             beds.append(
                 {

@@ -26,6 +26,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from drft._presets import GrainMaterial
+
 from . import _decks as D
 from ._engine import DemError, _last_step, run_deck
 from ._params import (
@@ -668,6 +670,7 @@ def relax_bed(
     numerics: Numerics,
     *,
     stiffen_chunks: int = 0,
+    soft_material: GrainMaterial | None = None,
     root: Path | None = None,
     progress: Progress | None = None,
 ) -> Stage:
@@ -683,9 +686,11 @@ def relax_bed(
 
     Switched at once, a law 6 times stiffer makes every held overlap push 6 times harder:
     a cohesive bed springs apart and its bonds keep it dilated (measured: packing 0.787 to
-    0.70 at the Moon). With `stiffen_chunks` > 0 the law goes from the parent's to
-    `bed.material` in that many geometric steps of E and eta_n0 over `Protocol.gravity_ramp`
-    t_g x 4, damped, before the rest rounds, so the overlaps shrink quasi-statically.
+    0.70 at the Moon). With `stiffen_chunks` > 0 the law goes from `soft_material` (the
+    law the parent's overlaps are in equilibrium with: for a bed mapped by similarity, the
+    similarity law at its gravity; default the parent stage's own) to `bed.material` in
+    that many geometric steps of E and eta_n0 over `Protocol.gravity_ramp` t_g x 4,
+    damped, before the rest rounds, so the overlaps shrink quasi-statically.
     """
     g = parent.g
     gamma_s = parent.gamma_s
@@ -696,7 +701,7 @@ def relax_bed(
     )
     stiffen, stiffen_steps = [], 0
     if stiffen_chunks > 0:
-        old = parent.info["bed"]["material"]
+        old = as_record(soft_material) if soft_material is not None else parent.info["bed"]["material"]
         e0, eta0 = float(old["youngs_modulus"]), float(old["eta_n0"])
         e1, eta1 = bed.material.youngs_modulus, bed.material.eta_n0
         n = D.steps(4 * pr.gravity_ramp * bed.grain_time(g) / stiffen_chunks, dt)
@@ -741,6 +746,7 @@ def relax_bed(
     record = {**_bed_record(bed, numerics), "parent": parent.key, "g": g, "gamma_s": gamma_s, "relaxed": True}
     if stiffen_chunks > 0:  # new option: in the key only when used, so older stages stay valid
         record["stiffen_chunks"] = stiffen_chunks
+        record["soft_material"] = {"youngs_modulus": e0, "eta_n0": eta0}
     return _stage("relax", record, build, finish, numerics, root, progress)
 
 

@@ -264,6 +264,8 @@ def reference_summary(
         "map_impacts": int(len(ref["map_runs"])),
         "map_missing": ref["map_provenance"].get("missing", []),
         "arm_impacts": int(len(ref["arm_runs"])),
+        "arm_series": sorted(ref["arm_runs"]["series"].unique()) if "series" in ref["arm_runs"] else [],
+        "arm_plates": int(len(ref["arm_plate_runs"])),
         "arm_missing": ref["arm_provenance"].get("missing", []),
         "restitution": restitution,
         "restitution_paper": 0.66,

@@ -148,6 +148,12 @@ def test_dem_reference_bad_ranks(capsys):
     assert "--ranks = 0 is invalid" in capsys.readouterr().err
 
 
+def test_dem_arms_unknown_series_names_the_known_ones(capsys):
+    assert main(["dem", "arms", "--series", "main", "seed3"]) == 2
+    err = capsys.readouterr().err
+    assert "--series = ['main', 'seed3'] is invalid" in err and "main, seed2, L2r, Eramp" in err
+
+
 def test_dem_map_export_only_lists_what_is_missing(tmp_path, monkeypatch, capsys):
     import dem_reference as dem
 

@@ -98,7 +98,9 @@ def test_replications_share_what_they_should():
         == main.member_bed(dem.ARMS["A0"], "moon", 0.1)[0].args
     )
     a1 = stiffen.member_bed(dem.ARMS["A1"], "moon", 0.1)[0]
-    assert a1.fn is dem.relax_bed and a1.kwargs == {"stiffen_chunks": 20}
+    # It stiffens from the law the mapped bed is in equilibrium with: A0's, not its own.
+    assert a1.fn is dem.relax_bed and a1.kwargs["stiffen_chunks"] == 20
+    assert a1.kwargs["soft_material"] == arm_material(dem.ARM_PLAN, dem.ARMS["A0"], 1.625)
     assert main.member_bed(dem.ARMS["A1"], "moon", 0.1)[0].kwargs == {}
     labels = [label for label, _ in dem.arm_tasks(dem.ARM_PLANS)]
     assert len(labels) == len(set(labels))
@@ -141,7 +143,7 @@ def test_arms_run_export_and_the_null_arm_collapses(tiny_arms):
     assert plates[["series", "arm", "gravity"]].values.tolist() == [["main", "A4", "moon"]]
     assert plates["plate_froude"].iloc[0] == pytest.approx(1.5)
     assert plates["bed_id"].iloc[0] in set(beds.loc[beds["stage"] == "ramp", "bed_id"])
-    assert (records.loc[records["steady"], "stress_x"] > 0).mean() > 0.5
+    assert records.loc[records["steady"], "stress_x"].mean() > 0  # the bed resists the plate
     # Another cache lacks these runs: exporting from it would drop them.
     with pytest.raises(dem.DemError, match="would drop"):
         dem.export_arms(plan, root=out.parent / "empty-cache", out=out)
