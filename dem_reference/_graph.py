@@ -16,6 +16,7 @@ Executors:
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import time
@@ -38,6 +39,19 @@ __all__ = [
     "jobqueue_cluster",
     "SCHEDULERS",
 ]
+
+#: The pipeline functions a stage runs (the prefixes of their Dask keys).
+STAGE_FUNCTIONS = (
+    "settle_bed",
+    "change_gravity",
+    "add_cohesion",
+    "similar_bed",
+    "relax_bed",
+    "ramp_gravity",
+    "run_impact",
+    "run_plate",
+    "run_tensile",
+)
 
 #: `--scheduler` values besides a `tcp://host:port` address.
 SCHEDULERS = ("serial", "local", "slurm", "pbs")
@@ -139,28 +153,45 @@ def run_dask(
     """
     from distributed import as_completed
 
+    from ._pipeline import lookup_only
+
     root = Path(root) if root is not None else cache_root()
     # A stage is content-addressed within one cache: the key names the cache too, or a
     # cluster that still holds a result would hand it to a run on another cache.
     where = stable_hash({"root": str(root.resolve())})[:8]
+    # Stages already in the cache are read here and never become tasks: as tasks they
+    # finish in milliseconds, Dask then judges every task of that function too short to
+    # move, and a stage whose parent sits on a busy worker waits there while another
+    # worker idles (measured: 8 impacts queued behind a 50-minute bed). A cached parent is
+    # handed to its children as a plain value, so they can start on any worker.
+    cached: dict[str, Any] = {}
+    with lookup_only():
+        for _, call in calls:
+            with contextlib.suppress(DemError, StageMissing):
+                run_serial(call, cached, root)
     futures: dict[str, Any] = {}
 
     def submit(call: StageCall, priority: int):
         if call.node_id not in futures:
-            parent = submit(call.parent, priority) if call.parent is not None else None
-            futures[call.node_id] = client.submit(
-                execute, call, parent, root, key=f"{call.node_id}-{where}", pure=False, priority=priority
-            )
+            if isinstance(cached.get(call.node_id), Stage):
+                futures[call.node_id] = cached[call.node_id]
+            else:
+                parent = submit(call.parent, priority) if call.parent is not None else None
+                futures[call.node_id] = client.submit(
+                    execute, call, parent, root, key=f"{call.node_id}-{where}", pure=False, priority=priority
+                )
         return futures[call.node_id]
 
     # The plan's order is its priority (partial results are most useful in that order);
     # Dask alone would start whatever is ready, a costly late stage as soon as any other.
     wanted = {label: submit(call, len(calls) - k) for k, (label, call) in enumerate(calls)}
-    labels = {f.key: label for label, f in wanted.items()}
-    stages: dict[str, Stage] = {}
+    stages: dict[str, Stage] = {label: f for label, f in wanted.items() if isinstance(f, Stage)}
+    labels = {f.key: label for label, f in wanted.items() if not isinstance(f, Stage)}
+    tasks = [f for f in futures.values() if not isinstance(f, Stage)]
+    log(f"{len(futures) - len(tasks)} stages found in the cache; {len(tasks)} to compute")
     failures: list[str] = []
-    t0, done, total = time.time(), 0, len(futures)
-    for fut in as_completed(list(futures.values())):
+    t0, done, total = time.time(), 0, len(tasks)
+    for fut in as_completed(tasks):
         done += 1
         eta = (time.time() - t0) / done * (total - done)
         name = labels.get(fut.key, fut.key)
@@ -240,12 +271,18 @@ def make_client(
     Raises:
         drft.ParameterError: an unknown scheduler, or batch options missing.
     """
+    import dask
     from distributed import Client, LocalCluster
 
     from drft._errors import ParameterError
 
     if scheduler == "local":
         n = workers or max(1, (os.cpu_count() or 1) // max(1, ranks))
+        # Until a stage of a kind has finished, Dask guesses 0.5 s for it and will not move
+        # such a task to an idle worker; a DEM stage takes minutes.
+        dask.config.set(
+            {"distributed.scheduler.default-task-durations": dict.fromkeys(STAGE_FUNCTIONS, "60s")}
+        )
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0")
         client = Client(cluster)
     elif scheduler.startswith("tcp://"):

@@ -56,6 +56,22 @@ def test_map_through_dask_equals_serial(client, tmp_path):
     # The shared bed ran once: one settle stage, no temporary folders left.
     assert len(list(dask_root.glob("settle-*"))) == 1
     assert not [p for p in dask_root.iterdir() if p.name.startswith(".")]
+    # Again: every stage is read from the cache here, none becomes a Dask task (cached
+    # tasks would teach Dask that these stages take milliseconds).
+    lines: list[str] = []
+    again, failures = run_dask(calls, client, root=dask_root, log=lines.append)
+    assert failures == [] and {k: v.key for k, v in again.items()} == {k: v.key for k, v in stages.items()}
+    assert len(lines) == 1 and lines[0].endswith(" stages found in the cache; 0 to compute")
+    assert int(lines[0].split()[0]) >= len(calls)
+
+
+def test_every_stage_function_has_a_dask_duration_guess():
+    from dem_reference._arms import arm_tasks
+    from dem_reference._graph import STAGE_FUNCTIONS
+    from dem_reference._maps import map_calls
+
+    calls = [*dem.plan_tasks(), *arm_tasks(), *map_calls([_plan()])]
+    assert {c.fn.__name__ for _, call in calls for c in call.chain()} <= set(STAGE_FUNCTIONS)
 
 
 def test_a_killed_worker_is_rescheduled(client, tmp_path):
@@ -63,6 +79,10 @@ def test_a_killed_worker_is_rescheduled(client, tmp_path):
     root = tmp_path / "cache"
 
     def settle_or_die(*args, **kwargs):
+        try:
+            distributed.get_worker()
+        except ValueError:  # the client's cache lookup before submitting: not a task
+            return dem.settle_bed(*args, **kwargs)
         if not marker.exists():
             marker.write_text("x")
             os._exit(1)  # the worker process dies mid-task
