@@ -147,7 +147,8 @@ class ArmPlan:
         plate_height: plate height h of those series [m] (the reference's 10 mm).
         stiffen_chunks: 0: an arm with the paper's E switches the mapped bed to it at once
             before relaxing (the main series); n > 0: in n geometric steps
-            (`relax_bed(stiffen_chunks=n)`), so the bed keeps its packing.
+            (`relax_bed(stiffen_chunks=n)`), so the bed keeps its packing; its impacts
+            then use the bed whether or not it passed the rest criterion.
     """
 
     bed: BedSpec = field(default_factory=BedSpec)
@@ -330,7 +331,11 @@ class _ArmGraph:
             t_max=p.t_max,
         )
         kw = {"keep_history": False, "diagnostics": True}
-        if arm.paper_protocol:
+        # The paper's beds have no rest criterion; a stiffened cohesive bed keeps its
+        # packing but rings above it (measured: rms 3.6e-3 sqrt(g r_mean) against 2.5e-3
+        # after 4 rounds). Both are used as they are, their rest record with each impact.
+        stiffened = p.stiffen_chunks > 0 and arm.paper_e and not arm.paper_protocol and gravity != "earth"
+        if arm.paper_protocol or stiffened:
             kw["require_rest"] = False
         return StageCall(run_impact, bed, (spec, p.numerics, imp), kw)
 

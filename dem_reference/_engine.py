@@ -9,6 +9,7 @@ its message comes back as a `DemError`.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import importlib.metadata
 import os
@@ -70,6 +71,16 @@ def _mpirun() -> str:
     return found
 
 
+def _die_with_parent() -> None:
+    """In the child before exec: on Linux, ask for SIGTERM when the parent dies. A parent
+    killed outright (SIGKILL, SIGTERM: no Python exception, so no `terminate` below) would
+    otherwise leave LAMMPS running an orphan stage nobody will store (measured: a 12-minute
+    bed relaxation burning a core after its Dask driver was killed)."""
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, 15)  # PR_SET_PDEATHSIG, SIGTERM
+
+
 _STEP_LINE = re.compile(r"^\s*(\d+)\s")
 
 
@@ -105,7 +116,9 @@ def run_deck(
     env.setdefault("OMP_NUM_THREADS", "1")
     err_path = deck.with_suffix(".stderr")
     with open(err_path, "w") as err:
-        proc = subprocess.Popen(cmd, cwd=deck.parent, stdout=subprocess.DEVNULL, stderr=err, env=env)
+        proc = subprocess.Popen(
+            cmd, cwd=deck.parent, stdout=subprocess.DEVNULL, stderr=err, env=env, preexec_fn=_die_with_parent
+        )
         try:
             while proc.poll() is None:
                 time.sleep(poll_s)

@@ -2,6 +2,7 @@
 
 import json
 import math
+import sys
 
 import numpy as np
 import pandas as pd
@@ -499,3 +500,38 @@ def test_gradual_stiffening_keeps_a_cohesive_bed_packed(tiny):
     assert st.info["packing_fraction"] == pytest.approx(moon.info["packing_fraction"], rel=0.02)
     assert abs(st.info["surface_height"] - moon.info["surface_height"]) < bed.r_mean
     assert st.info["stiffen_steps"] > 0
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
+def test_lammps_child_dies_with_a_killed_parent(tmp_path):
+    # A driver killed outright must not leave a LAMMPS run going that nobody will store.
+    import os
+    import signal
+    import subprocess
+    import time
+    from pathlib import Path
+
+    pid_file = tmp_path / "child.pid"
+    driver = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import subprocess, sys, time; from dem_reference._engine import _die_with_parent; "
+            "c = subprocess.Popen(['sleep', '30'], preexec_fn=_die_with_parent); "
+            f"open({str(pid_file)!r}, 'w').write(str(c.pid)); time.sleep(30)",
+        ],
+        env={**os.environ, "PYTHONPATH": str(Path(dem.__file__).resolve().parent.parent)},
+    )
+    for _ in range(200):
+        if pid_file.exists() and pid_file.read_text():
+            break
+        time.sleep(0.05)
+    driver.send_signal(signal.SIGKILL)
+    driver.wait()
+    stat = Path(f"/proc/{int(pid_file.read_text())}/stat")
+    for _ in range(100):
+        gone = not stat.exists() or stat.read_text().split()[2] == "Z"
+        if gone:
+            break
+        time.sleep(0.05)
+    assert gone
