@@ -224,8 +224,8 @@ ARM_PLAN = ArmPlan(
 )
 
 #: Replications of the decisive cells at Bo = inf: a second bed seed (A0 and A4), and the
-#: paper's arm at L = 2 r_mean (the tensile normalisation's L), from the main bed
-#: re-equilibrated at that L. The Bond-matched case is not replicated: at L = 2 r_mean it
+#: paper's arm and the null at L = 2 r_mean (the tensile normalisation's L), from the main
+#: bed re-equilibrated at that L. The Bond-matched case is not replicated: at L = 2 r_mean it
 #: needs dt = 0.6 ns (2.4e8 steps an impact), on a second seed ~3 core-hours of beds.
 ARM_PLAN_SEED = replace(
     ARM_PLAN,
@@ -235,7 +235,11 @@ ARM_PLAN_SEED = replace(
     plates=(),
 )
 ARM_PLAN_LENGTH = replace(
-    ARM_PLAN, name="L2r", relax_length=2 * ARM_PLAN.bed.r_mean, cells=(("A4", "moon", 0.0),), plates=()
+    ARM_PLAN,
+    name="L2r",
+    relax_length=2 * ARM_PLAN.bed.r_mean,
+    cells=(("A4", "moon", 0.0), ("A0", "moon", 0.0)),
+    plates=(),
 )
 #: The 2 x 2 design again with the paper's E reached in 20 steps (A1, A12; A0 and A2 are
 #: the main series' own stages, shared), so the stiffness arms keep the bed's packing.
