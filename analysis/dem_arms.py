@@ -553,7 +553,7 @@ def null_divergence(
     runs = _with_series(runs)
     by_run = dict(tuple(traj.groupby("run_id")))
     earth = runs[runs["arm"] == "earth"]
-    rows = []
+    rows, seen = [], set()
     for _, r in runs[runs["arm"] == "A0"].iterrows():
         twin = earth[
             (earth["series"] == r["series"])
@@ -563,6 +563,9 @@ def null_divergence(
         if twin.empty:
             continue
         e = twin.iloc[0]
+        if (r["run_id"], e["run_id"]) in seen:  # a pair two series share (Eramp's A0 is main's)
+            continue
+        seen.add((r["run_id"], e["run_id"]))
         a = float(r["radius"])
         te, tg = by_run[e["run_id"]], by_run[r["run_id"]]
         n = min(len(te), len(tg))

@@ -306,7 +306,10 @@ def test_null_divergence_finds_when_twins_part():
                 }
             )
         )
-    d = dem_arms.null_divergence(pd.DataFrame(rows), pd.concat(traj))
+    runs = pd.DataFrame(rows).assign(series="main")
+    # A series that shares these stages (as Eramp shares main's A0) adds no second pair.
+    runs = pd.concat([runs, runs.assign(series="Eramp")], ignore_index=True)
+    d = dem_arms.null_divergence(runs, pd.concat(traj))
     assert len(d) == 1 and d["series"].iloc[0] == "main"
     assert d["tau_1e-06"].iloc[0] == pytest.approx(math.log(1e3) / 10, abs=0.011)
     assert d["tau_0.01"].iloc[0] == pytest.approx(math.log(1e7) / 10, abs=0.011)
