@@ -14,6 +14,11 @@ spread of X across release points at one gravity is the scatter it must beat.
   A12: a two-way analysis of variance of the paired differences, so the report can say
   which factor carries the non-collapse and how sure it is.
 - `arms_verdict`: the plain statements drawn from those tables.
+- `null_divergence`: how fast the null control's twins part (round-off grown by the
+  dynamics), the floor under every between-gravity claim.
+
+Every table is per series (`dem_reference.ARM_PLANS`: the main bed and its replications);
+pairs never cross series, and `POOLS` tests the two bed seeds together.
 """
 
 from __future__ import annotations
@@ -285,7 +290,7 @@ def factorial_anova(obs: pd.DataFrame) -> pd.DataFrame:
     """Two-way ANOVA of the paired differences over the (E, eta_n0) design of arms A0,
     A1, A2, A12, per gravity, Bond case and observable.
 
-    Per series (the design is run on the main bed). Rows: factor (`E`, `eta`, `E x eta`,
+    Per series (the main bed, and `Eramp` with E reached in steps). Rows: factor (`E`, `eta`, `E x eta`,
     `residual`), sum of squares, degrees of freedom,
     F, p and partial eta^2. Computed only where all four cells have the same number
     (>= 2) of pairs (a balanced design, so the sums of squares are unique).

@@ -71,8 +71,8 @@ DATA_DIR = Path(__file__).resolve().parent / "data"
 
 #: Grain times over which the unloaded tensile test ramps gravity to zero [t_g].
 TENSILE_UNLOAD = 2.0
-#: The unloaded test's pull: no weight to unload first, so 20 um (a bond fails within
-#: ~0.1 um of unloading) with a 2 um ramp.
+#: The unloaded test's pull: no weight to unload first, so 20 um with a 2 um ramp (a DMT
+#: bond fails within ~0.1 um of unloading; measured, the layer's peak comes at 1 to 13 um).
 TENSILE_UNLOADED = {"distance": 2e-5, "ramp": 2e-6}
 
 
