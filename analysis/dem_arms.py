@@ -388,8 +388,18 @@ def arms_verdict(diffs: pd.DataFrame, anova: pd.DataFrame, alpha: float = 0.05) 
                 )
             if parts:
                 out.append(f"{gravity} vs Earth, {bo}{bed}, {obs_name}: " + "; ".join(parts) + ".")
+        changed = c[c["observable"] == "outcome_changed"]
+        if len(changed):
+            out.append(
+                f"{gravity} vs Earth, {bo}{bed}, outcomes changed: "
+                + "; ".join(
+                    f"{r['arm']} {round(r['mean_difference'] * r['n'])} of {r['n']}"
+                    for _, r in changed.iterrows()
+                )
+                + "."
+            )
     if not anova.empty:
-        for (_, gravity, gb, obs_name), c in anova.groupby(
+        for (series, gravity, gb, obs_name), c in anova.groupby(
             ["series", "gravity", "bennu_gamma_s", "observable"], sort=False
         ):
             if obs_name not in ("depth", "runout"):
@@ -397,6 +407,7 @@ def arms_verdict(diffs: pd.DataFrame, anova: pd.DataFrame, alpha: float = 0.05) 
             eff = c[c["factor"] != "residual"]
             sig = eff[eff["p"] < alpha]
             bo = "Bo = inf" if gb == 0 else f"Bennu gamma_s {gb:g}"
+            bo += "" if series == "main" else f" [{SERIES_TEXT.get(series, series)}]"
             if sig.empty:
                 out.append(
                     f"{gravity}, {bo}, {obs_name}: neither E nor eta_n0 (nor their interaction) carries a "
@@ -415,14 +426,15 @@ def arms_verdict(diffs: pd.DataFrame, anova: pd.DataFrame, alpha: float = 0.05) 
 
 
 def divergence_verdict(div: pd.DataFrame, threshold: float = 1e-2) -> list[str]:
-    """One statement per Bond case on how fast the null control's twins part
+    """One statement per series and Bond case on how fast the null control's twins part
     (`null_divergence`): the median tau at which they are `threshold` a apart."""
     out = []
     col = f"tau_{threshold:g}"
     if div.empty or col not in div:
         return out
-    for gb, c in div.groupby("bennu_gamma_s", sort=True):
+    for (series, gb), c in _with_series(div).groupby(["series", "bennu_gamma_s"], sort=False):
         bo = "Bo = inf" if gb == 0 else f"Bennu gamma_s {gb:g} J/m^2"
+        bo += "" if series == "main" else f", {SERIES_TEXT.get(series, series)}"
         parted = c[col].notna()
         text = (
             f"Null control ({bo}): twins that run the same scaled equations part from round-off to "
