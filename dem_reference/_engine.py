@@ -71,14 +71,26 @@ def _mpirun() -> str:
     return found
 
 
+def _prctl():
+    """libc's `prctl`, resolved in the parent (None off Linux): the child between fork and
+    exec must not load libraries, since another thread may hold the loader's lock."""
+    global _PRCTL
+    if _PRCTL is None and sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            _PRCTL = ctypes.CDLL("libc.so.6", use_errno=True).prctl
+    return _PRCTL
+
+
+_PRCTL = None
+
+
 def _die_with_parent() -> None:
     """In the child before exec: on Linux, ask for SIGTERM when the parent dies. A parent
     killed outright (SIGKILL, SIGTERM: no Python exception, so no `terminate` below) would
     otherwise leave LAMMPS running an orphan stage nobody will store (measured: a 12-minute
     bed relaxation burning a core after its Dask driver was killed)."""
-    if sys.platform.startswith("linux"):
-        with contextlib.suppress(OSError, AttributeError):
-            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, 15)  # PR_SET_PDEATHSIG, SIGTERM
+    if _PRCTL is not None:
+        _PRCTL(1, 15)  # PR_SET_PDEATHSIG, SIGTERM
 
 
 _STEP_LINE = re.compile(r"^\s*(\d+)\s")
@@ -116,6 +128,7 @@ def run_deck(
     env.setdefault("OMP_NUM_THREADS", "1")
     err_path = deck.with_suffix(".stderr")
     with open(err_path, "w") as err:
+        _prctl()
         proc = subprocess.Popen(
             cmd, cwd=deck.parent, stdout=subprocess.DEVNULL, stderr=err, env=env, preexec_fn=_die_with_parent
         )

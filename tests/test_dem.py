@@ -516,8 +516,8 @@ def test_lammps_child_dies_with_a_killed_parent(tmp_path):
         [
             sys.executable,
             "-c",
-            "import subprocess, sys, time; from dem_reference._engine import _die_with_parent; "
-            "c = subprocess.Popen(['sleep', '30'], preexec_fn=_die_with_parent); "
+            "import subprocess, sys, time; from dem_reference._engine import _die_with_parent, _prctl; "
+            "_prctl(); c = subprocess.Popen(['sleep', '30'], preexec_fn=_die_with_parent); "
             f"open({str(pid_file)!r}, 'w').write(str(c.pid)); time.sleep(30)",
         ],
         env={**os.environ, "PYTHONPATH": str(Path(dem.__file__).resolve().parent.parent)},
