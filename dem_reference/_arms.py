@@ -20,6 +20,10 @@ Bo = inf and at the Bond-matched case. Impacts start from the bed's data file at
 gravity and in every arm (the handover that keeps the null control scale-free), record the
 exact diagnostics of `run_impact`, and a bed prepared on the paper's fixed schedule is used
 whether or not it passed the rest criterion (its rest record goes with each impact).
+
+`ARM_PLANS` holds the main series and its replications (`ArmPlan.name`): a second bed seed,
+L = 2 r_mean, and the stiffness arms with E reached in steps (`relax_bed(stiffen_chunks)`)
+so the stiffened bed keeps its packing. Statistics pair impacts only within a series.
 """
 
 from __future__ import annotations
