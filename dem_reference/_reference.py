@@ -423,40 +423,10 @@ def export_reference(
             plates.append(t)
             plate_rows.append(row)
         elif st.kind == "tensile":
-            run_id = f"tensile-{st.key}"
-            t = pd.read_csv(st.path / "tensile.csv")
-            t.insert(0, "run_id", run_id)
+            row, t = tensile_row(st)
             # The stage keeps every sample (the peak comes from them); bundle at most ~1000.
             tens.append(t.iloc[:: max(1, len(t) // 1000)])
-            spec = i["tensile"]
-            tens_rows.append(
-                {
-                    "run_id": run_id,
-                    "bed_id": i["parent"],
-                    "gravity": gravity_name(st.g),
-                    "g": st.g,
-                    "gamma_s": st.gamma_s,
-                    "speed": spec["speed"],
-                    "protocol": "unloaded" if spec.get("unload", 0.0) > 0 else "paper",
-                    "unload": spec.get("unload", 0.0),
-                    "layer": i["layer"],
-                    # No tensile peak is stored as "nan" (strict JSON): NaN in the table.
-                    "peak_force": float(i["peak_force"]),
-                    "peak_stress": float(i["peak_stress"]),
-                    "peak_stress_paper": float(i.get("peak_stress_paper", "nan")),
-                    "peak_displacement": float(i.get("peak_displacement", "nan")),
-                    "length": i["bed"]["length"],
-                    "initial_force": float(t["force"].iloc[0]),
-                    "final_force": float(t["force"].iloc[-1]),
-                    **{
-                        k: i.get(k, math.nan)
-                        for k in ("contacts_loaded", "contacts_unloaded", "contacts_end")
-                    },
-                    "dt": i["dt"],
-                    "rows": i["rows"],
-                    "wall_s": i["wall_s"],
-                }
-            )
+            tens_rows.append(row)
         shutil.copy(st.path / "in.lammps", tmp / "decks" / f"{st.kind}-{st.key}.lammps")
 
     def write(name: str, frames: list | pd.DataFrame) -> None:
@@ -602,19 +572,28 @@ def impact_record(st: Stage) -> dict:
     }
 
 
-def plate_row(st: Stage) -> tuple[dict, pd.DataFrame]:
-    """A plate stage's row of `plate_runs.csv` and its record (`plate.csv` with `run_id`)."""
-    i = st.info
-    run_id = f"plate-{st.key}"
-    t = pd.read_csv(st.path / "plate.csv")
+def _run_table(st: Stage, name: str) -> tuple[dict, pd.DataFrame]:
+    """The columns every run row starts with, and the stage's record `name` with `run_id`."""
+    run_id = f"{st.kind}-{st.key}"
+    t = pd.read_csv(st.path / name)
     t.insert(0, "run_id", run_id)
-    spec = i["plate"]
-    row = {
+    head = {
         "run_id": run_id,
-        "bed_id": i["parent"],
+        "bed_id": st.info["parent"],
         "gravity": gravity_name(st.g),
         "g": st.g,
         "gamma_s": st.gamma_s,
+    }
+    return head, t
+
+
+def plate_row(st: Stage) -> tuple[dict, pd.DataFrame]:
+    """A plate stage's row of `plate_runs.csv` and its record (`plate.csv` with `run_id`)."""
+    i = st.info
+    head, t = _run_table(st, "plate.csv")
+    spec = i["plate"]
+    row = {
+        **head,
         "speed": spec["speed"],
         "height": spec["height"],
         "top_depth": spec["top_depth"],
@@ -623,6 +602,33 @@ def plate_row(st: Stage) -> tuple[dict, pd.DataFrame]:
         "plate_froude": i["plate_froude"],
         "length": i["bed"]["length"],
         "steady_rows": i["steady_rows"],
+        "dt": i["dt"],
+        "rows": i["rows"],
+        "wall_s": i["wall_s"],
+    }
+    return row, t
+
+
+def tensile_row(st: Stage) -> tuple[dict, pd.DataFrame]:
+    """A tensile stage's row of `tensile_runs.csv` and its full record (`tensile.csv`)."""
+    i = st.info
+    head, t = _run_table(st, "tensile.csv")
+    spec = i["tensile"]
+    row = {
+        **head,
+        "speed": spec["speed"],
+        "protocol": "unloaded" if spec.get("unload", 0.0) > 0 else "paper",
+        "unload": spec.get("unload", 0.0),
+        "layer": i["layer"],
+        # No tensile peak is stored as "nan" (strict JSON): NaN in the table.
+        "peak_force": float(i["peak_force"]),
+        "peak_stress": float(i["peak_stress"]),
+        "peak_stress_paper": float(i.get("peak_stress_paper", "nan")),
+        "peak_displacement": float(i.get("peak_displacement", "nan")),
+        "length": i["bed"]["length"],
+        "initial_force": float(t["force"].iloc[0]),
+        "final_force": float(t["force"].iloc[-1]),
+        **{k: i.get(k, math.nan) for k in ("contacts_loaded", "contacts_unloaded", "contacts_end")},
         "dt": i["dt"],
         "rows": i["rows"],
         "wall_s": i["wall_s"],
