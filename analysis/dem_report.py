@@ -105,13 +105,34 @@ def audit_section(ref: dict, out: Path) -> list[str]:
         "energy depends on E and the spin, not on L, so it is ~8 release energies at L = 2 r_mean and ~2 % at "
         "L = 1 m. Every bundled run was computed by deck 5 and carries this defect. Deck 6 freezes the layer "
         "without spin (`tests/test_dem_fixed_layer.py`); the `L2r6` series reruns the broken cell with it.",
+        "",
+        "Why cohesive Earth impacts seemed to gain 1-2 % of the disc's energy (found 22 December 2026): the "
+        "audit's total booked the contacts' normal springs (Hertz and DMT) but not their tangential (Mindlin) "
+        "springs. Cohesion loads the contacts, so in a cohesive Earth bed (the softest bed relative to its "
+        "weight, Pi_E smallest) those springs hold up to a third of the disc's release energy and trade it "
+        "with the motion between samples: the booked total jittered by more than the 1 % threshold, and the "
+        "jitter grew with gamma_s. Impacts since then dump each contact's tangential force and book "
+        f"F_t^2 / (2 k_t), k_t = 8 G_eff a (`{dem.TANGENTIAL_BASIS}`); the failed runs were rerun with "
+        "it (the same deck and key: LAMMPS on one rank is deterministic, so the trajectory is the same run's). "
+        "The tables below give each cell's largest rise by basis.",
     ]
+    every_step = ("sampled", dem.TANGENTIAL_BASIS)
+    parts = []
     arms = ref.get("arm_runs")
-    if arms is not None and "audit_basis" in arms and (arms["audit_basis"] == "sampled").any():
-        sampled = arms[arms["audit_basis"] == "sampled"].copy()
-        sampled["bond"] = ["Bo = inf" if gb == 0 else "Bond-matched" for gb in sampled["bennu_gamma_s"]]
+    if arms is not None and "audit_basis" in arms:
+        a = arms[arms["audit_basis"].isin(every_step)].copy()
+        a["bond"] = ["Bo = inf" if gb == 0 else "Bond-matched" for gb in a["bennu_gamma_s"]]
+        parts.append(a)
+    imp = ref.get("impact_runs")
+    if imp is not None and "audit_basis" in imp:
+        r = imp[imp["audit_basis"].isin(every_step)].copy()
+        r["series"] = "reference"
+        r["bond"] = ["Bo = inf" if not (b > 0) else f"Bo = {b:.3g}" for b in r["bond_dem"].fillna(0.0)]
+        parts.append(r)
+    sampled = pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
+    if len(sampled):
         rise = (
-            sampled.groupby(["series", "arm", "gravity", "bond"])["energy_gain"]
+            sampled.groupby(["series", "arm", "gravity", "bond", "audit_basis"])["energy_gain"]
             .agg(["count", "min", "max"])
             .reset_index()
             .rename(columns={"count": "runs", "min": "energy_gain_min", "max": "energy_gain_max"})
@@ -123,8 +144,10 @@ def audit_section(ref: dict, out: Path) -> list[str]:
         )
         md += [
             "",
-            "Runs audited at every output step (`sampled`; the deck-5 `dt2` reruns measure what the bundle's deck "
-            "did, the `L2r6` runs are deck 6): the largest energy rise per cell, in disc release energies:",
+            "Runs audited at every output step (`sampled`: the contacts' normal springs booked; "
+            f"`{dem.TANGENTIAL_BASIS}`: their tangential springs too; the deck-5 `dt2` reruns measure what the "
+            "bundle's deck did, the `L2r6` runs are deck 6): the largest energy rise per cell, in disc release "
+            "energies:",
             "",
             _md(rise),
         ]

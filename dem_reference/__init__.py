@@ -22,11 +22,13 @@ from ._arms import (
 from ._audit import (
     AUDIT_COLUMNS,
     AUDIT_UNITS,
+    TANGENTIAL_BASIS,
     AuditThresholds,
     audit_failed,
     audit_frame,
     audit_overview,
     audit_record,
+    contact_energy,
     energy_gain,
     release_energy,
 )
@@ -96,11 +98,13 @@ from ._summary import (
 __all__ = [
     "AUDIT_COLUMNS",
     "AUDIT_UNITS",
+    "TANGENTIAL_BASIS",
     "AuditThresholds",
     "audit_failed",
     "audit_frame",
     "audit_overview",
     "audit_record",
+    "contact_energy",
     "energy_gain",
     "release_energy",
     "ARM_PLAN",

@@ -24,8 +24,10 @@ lost grains. Beds are audited on their final state (overlaps from the dump, grai
 contacts kept from the parent bed) and their rest record.
 
 Runs exported before the audit existed carry what they recorded: `audit_basis` says which
-(`sampled`, `start-end`, `rest`, `driven`, `none`); a run with no record at all is
-`unaudited`, which is not a failure but is not evidence of soundness either.
+(`sampled-tangential`, `sampled`, `start-end`, `rest`, `driven`, `none`); a run with no
+record at all is `unaudited`, which is not a failure but is not evidence of soundness
+either. `sampled` runs (before 22 December 2026) booked the contacts' normal springs but
+not their tangential (Mindlin) springs; `sampled-tangential` runs book both.
 """
 
 from __future__ import annotations
@@ -44,6 +46,7 @@ from drft._errors import ParameterError
 __all__ = [
     "AUDIT_COLUMNS",
     "AUDIT_UNITS",
+    "TANGENTIAL_BASIS",
     "AuditThresholds",
     "audit_failed",
     "audit_frame",
@@ -60,13 +63,17 @@ __all__ = [
 #: Audit values that are not failures.
 PASSING = ("ok", "unaudited")
 
+#: The basis of an impact audited at every output step with every contact spring booked
+#: (normal and tangential); `sampled`: the same without the tangential springs.
+TANGENTIAL_BASIS = "sampled-tangential"
+
 #: The audit's columns in every exported runs table, in order.
 AUDIT_COLUMNS = ("audit", "audit_basis", "energy_gain", "contacts_kept", "overlap_max", "overlap_bound")
 
 #: Units of the audit columns.
 AUDIT_UNITS = {
     "audit": "- (ok, unaudited, or the first failed check: lost, energy, contacts, overlap)",
-    "audit_basis": "- (sampled, start-end, rest, driven, none: what the audit could read)",
+    "audit_basis": "- (sampled-tangential, sampled, start-end, rest, driven, none: what the audit could read)",
     "energy_gain": "- (largest rise of the total mechanical energy / disc kinetic energy at release)",
     "contacts_kept": "- (grain-grain contacts at the end / at the start)",
     "overlap_max": "r_min (largest grain-grain overlap over the smallest grain radius, exact at every output step)",
@@ -239,7 +246,7 @@ def audit_record(audit: Mapping) -> dict:
     re-derived from the rest of the record.
     """
     rec = dict(audit)
-    if rec.get("audit_basis") in ("sampled", "driven") and "overlap_bound" not in rec:
+    if rec.get("audit_basis") in ("sampled", TANGENTIAL_BASIS, "driven") and "overlap_bound" not in rec:
         bound = rec.pop("overlap_max", None)
         driven = rec["audit_basis"] == "driven"
         rec = judge(
@@ -324,21 +331,31 @@ def contact_energy(
     gamma_s: float,
     overlaps: dict[int, float] | None = None,
     impactor: Collection[int] | None = None,
+    g_eff: float | None = None,
 ) -> dict[int, float]:
     """The energy held in the contacts of each snapshot of a LAMMPS local dump [J].
 
     Per touching pair (overlap delta = r_i + r_j - d > 0, effective radius R), the Hertz
     energy (8/15) E* R^(1/2) delta^(5/2) and the DMT term -4 pi gamma_s R delta, whose
-    derivatives are paper Eq. 1's elastic and cohesive forces. The tangential (Mindlin)
-    spring and the floor's contacts are left out: both are small beside the normal
-    springs the disc loads.
+    derivatives are paper Eq. 1's elastic and cohesive forces; and, where the dump has a
+    fifth column (the tangential force magnitude F_t, `pair/local p4`) and `g_eff` is
+    given, the Mindlin spring's F_t^2 / (2 k_t) with k_t = 8 G_eff a, a = (R delta)^(1/2).
+    F_t includes the tangential damping force, so that term is exact only where the
+    contact is not slipping fast; it is what makes the total smooth: in a cohesive Earth
+    bed the tangential springs hold up to a third of the disc's release energy, and
+    without them the sampled total jitters by 1-2 % of it (measured on a Bo = 4.68e-5
+    impact: largest rise 0.023 without, 0.0015 with). The floor's contacts are left out:
+    the frozen bottom layer keeps the moving grains off the floor.
 
     Arguments:
         path: a `dump local` (or `write_dump local`) file with columns id_i, id_j,
-            distance [m] and optionally more; one block per timestep.
+            distance [m], optionally the normal force [N] and F_t [N]; one block per
+            timestep.
         radii: grain and disc radius by atom id [m].
         e_star: effective modulus of two grains [Pa].
         gamma_s: surface energy density [J/m^2].
+        g_eff: the grains' `GrainMaterial.tangential_modulus` [Pa]; None leaves the
+            tangential springs out.
 
         overlaps: if given, filled with timestep -> the largest overlap of two atoms that
             are both grains (ids in `radii` other than the impactor's) [m].
@@ -366,7 +383,7 @@ def contact_energy(
                 if overlaps is not None:
                     overlaps[step] = 0.0
                 continue
-            a = np.array([r.split()[:3] for r in rows], dtype=float)
+            a = np.array([r.split() for r in rows], dtype=float)
             i, j, d = a[:, 0].astype(int), a[:, 1].astype(int), a[:, 2]
             ri, rj = rad[i], rad[j]
             delta = ri + rj - d
@@ -374,6 +391,8 @@ def contact_energy(
             r_eff = ri[touch] * rj[touch] / (ri[touch] + rj[touch])
             dl = delta[touch]
             u = (8.0 / 15.0) * e_star * np.sqrt(r_eff) * dl**2.5 - 4.0 * math.pi * gamma_s * r_eff * dl
+            if g_eff is not None and a.shape[1] >= 5:
+                u = u + a[touch, 4] ** 2 / (16.0 * g_eff * np.sqrt(r_eff * dl))
             # `newton off` lists a pair on both processors' sides at most once each:
             # count each (i, j) once.
             key = np.minimum(i[touch], j[touch]) * (len(rad) + 1) + np.maximum(i[touch], j[touch])

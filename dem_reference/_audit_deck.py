@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 
 from . import _decks as D
-from ._audit import contact_energy, energy_gain, hertz_overlap_bound, judge
+from ._audit import TANGENTIAL_BASIS, contact_energy, energy_gain, hertz_overlap_bound, judge
 from ._params import (
     BedSpec,
     Numerics,
@@ -65,9 +65,13 @@ def _audit_stride(numerics: Numerics) -> int:
     return max(1, int(numerics.steps_per_collision // 10))
 
 
-#: The pair lists an audit dumps (ids, distance, normal force of every pair in the cutoff)
-#: and the largest grain-grain force it samples (ids of the computes the lines below read).
-_PAIR_COMPUTES = ("compute pdist all pair/local dist force", "compute pids all property/local patom1 patom2")
+#: The pair lists an audit dumps (ids, distance, normal force and tangential force
+#: magnitude, `p4` of `pair granular`, of every pair in the cutoff) and the largest
+#: grain-grain force it samples (ids of the computes the lines below read).
+_PAIR_COMPUTES = (
+    "compute pdist all pair/local dist force p4",
+    "compute pids all property/local patom1 patom2",
+)
 
 
 _GRAIN_FORCE = (
@@ -79,7 +83,10 @@ _GRAIN_FORCE = (
 
 
 def _contacts_dump(name: str) -> str:
-    return f"write_dump all local {name} c_pids[1] c_pids[2] c_pdist[1] c_pdist[2] modify format float %.17g"
+    return (
+        f"write_dump all local {name} c_pids[1] c_pids[2] c_pdist[1] c_pdist[2] c_pdist[3] "
+        "modify format float %.17g"
+    )
 
 
 def _audit_before(g: float, every: int, stride: int, rigid: Rigid | None = None) -> list[str]:
@@ -100,10 +107,12 @@ def _audit_before(g: float, every: int, stride: int, rigid: Rigid | None = None)
         _contacts_dump("contacts_start.txt"),
         f'print "$({mech}:%.17g) $(count(all))" file energy_start.txt screen no',
         f"fix energy all ave/time {every} 1 {every} {mech} file energy.txt format ' %.17g'",
-        # Every pair within the cutoff with its distance, at the same steps: the elastic and
-        # cohesive energy held in the contacts (`contact_energy`), which the motion trades
-        # with the mechanical energy while the disc compresses the bed.
-        f"dump pairs all local {every} pairs.dump c_pids[1] c_pids[2] c_pdist[1]",
+        # Every pair within the cutoff with its distance and tangential force, at the same
+        # steps: the elastic, cohesive and tangential-spring energy held in the contacts
+        # (`contact_energy`), which the motion trades with the mechanical energy while the
+        # disc loads the bed. Without the tangential spring, a cohesive Earth bed's total
+        # jitters by 1-2 % of the disc's energy between samples (0.35 of it is stored there).
+        f"dump pairs all local {every} pairs.dump c_pids[1] c_pids[2] c_pdist[1] c_pdist[2] c_pdist[3]",
         "dump_modify pairs format float %.17g",
         f"fix gfmaxv all vector {stride} v_gfmax",
     ]
@@ -177,6 +186,7 @@ def _audit_read(
     impactor = range(first, first + members)
     radii.update(dict.fromkeys(impactor, disc_radius))
     deepest: dict[int, float] = {}
+    g_eff = bed.material.tangential_modulus
     held = contact_energy(
         path / "pairs.dump",
         radii,
@@ -184,12 +194,14 @@ def _audit_read(
         gamma_s,
         deepest,
         impactor=None if members == 1 else impactor,
+        g_eff=g_eff,
     )
     (path / "pairs.dump").unlink()  # tens of MB for a full bed; its sums are kept
     steps = series[:, 0].astype(int) if len(series) else np.zeros(0, int)
     u = np.array([held.get(int(k), 0.0) for k in steps])
-    u0 = contact_energy(path / "contacts_start.txt", radii, bed.material.effective_modulus, gamma_s)
-    u1 = contact_energy(path / "contacts_end.txt", radii, bed.material.effective_modulus, gamma_s)
+    e_star = bed.material.effective_modulus
+    u0 = contact_energy(path / "contacts_start.txt", radii, e_star, gamma_s, g_eff=g_eff)
+    u1 = contact_energy(path / "contacts_end.txt", radii, e_star, gamma_s, g_eff=g_eff)
     np.savetxt(path / "energy_total.txt", np.column_stack([steps, series[:, 1] + u]) if len(series) else [])
     energy = np.concatenate(
         [
@@ -200,7 +212,7 @@ def _audit_read(
     )
     bound = hertz_overlap_bound(f_max, bed.material.effective_modulus, bed.r_min, bed.r_max, gamma_s)
     return judge(
-        basis="sampled",
+        basis=TANGENTIAL_BASIS,
         overlap_bound=bound,
         energy_gain=energy_gain(energy, release_energy),
         contacts_kept=len(after) / len(before) if before else None,
@@ -219,7 +231,7 @@ def _contact_pairs(path: Path, grains: set[int]) -> set[tuple[int, int]]:
     for line in lines[start:]:
         if not line.strip():
             continue
-        i, j, _, f = line.split()
+        i, j, _, f = line.split()[:4]  # deck-6 runs since 22 December add F_t
         i, j = int(float(i)), int(float(j))
         if float(f) != 0.0 and i in grains and j in grains:
             pairs.add((min(i, j), max(i, j)))

@@ -100,6 +100,13 @@ class GrainMaterial:
         """E_eff of two grains of this material, ((1-nu^2)/E * 2)^-1 [Pa]."""
         return 1.0 / (2.0 * (1.0 - self.poisson**2) / self.youngs_modulus)
 
+    @property
+    def tangential_modulus(self) -> float:
+        """G_eff of two grains of this material, (2 (2 - nu)(1 + nu) / E * 2)^-1 [Pa]: the
+        Mindlin tangential stiffness of a contact of radius a is 8 G_eff a (LAMMPS's
+        `tangential mindlin NULL`)."""
+        return 1.0 / (4.0 * (2.0 - self.poisson) * (1.0 + self.poisson) / self.youngs_modulus)
+
 
 #: The paper's grain material.
 PAPER_MATERIAL = GrainMaterial()

@@ -6,7 +6,7 @@ import pytest
 
 import dem_reference as dem
 from dem_reference._audit import grain_contacts, judge
-from drft import ParameterError
+from drft import GrainMaterial, ParameterError
 
 
 def test_energy_gain_is_the_largest_rise_from_an_earlier_minimum():
@@ -106,6 +106,40 @@ def test_a_failed_run_is_never_an_outcome():
     assert not dem.audit_failed(pd.DataFrame({"x": [1]})).any()
 
 
+def _local_dump(path, step: int, rows: list[tuple]) -> None:
+    body = "\n".join(" ".join(f"{v:.17g}" for v in r) for r in rows)
+    path.write_text(
+        f"ITEM: TIMESTEP\n{step}\nITEM: NUMBER OF ENTRIES\n{len(rows)}\nITEM: BOX BOUNDS pp ff pp\n"
+        f"0 1\n0 1\n0 1\nITEM: ENTRIES c_pids[1] c_pids[2] c_pdist[1] c_pdist[2] c_pdist[3]\n{body}\n"
+    )
+
+
+def test_contact_energy_books_the_mindlin_spring_as_half_k_xi_squared(tmp_path):
+    # One pair of equal grains (R = r/2) at overlap delta, its tangential spring stretched
+    # by xi: Mindlin's stiffness is 8 G_eff a with a = (R delta)^(1/2) (LAMMPS's
+    # `tangential mindlin NULL`), so F_t = k_t xi and the spring holds k_t xi^2 / 2 on top
+    # of the Hertz energy (8/15) E* R^(1/2) delta^(5/2) and the DMT term -4 pi gamma R delta.
+    mat = GrainMaterial()
+    r, delta, xi, gamma = 1e-3, 2e-6, 3e-7, 0.5
+    big_r = r / 2
+    k_t = 8 * mat.tangential_modulus * np.sqrt(big_r * delta)
+    dump = tmp_path / "pairs.dump"
+    _local_dump(dump, 7, [(1, 2, 2 * r - delta, 0.0, k_t * xi)])
+    radii = {1: r, 2: r, 3: 0.0075}
+    e_star = mat.effective_modulus
+    normal = (8 / 15) * e_star * np.sqrt(big_r) * delta**2.5 - 4 * np.pi * gamma * big_r * delta
+    assert dem.contact_energy(dump, radii, e_star, gamma)[7] == pytest.approx(normal, rel=1e-12)
+    both = dem.contact_energy(dump, radii, e_star, gamma, g_eff=mat.tangential_modulus)[7]
+    assert both == pytest.approx(normal + 0.5 * k_t * xi**2, rel=1e-12)
+    # G_eff of identical grains: 1 / G_eff = 2 (2 - nu) / G, G = E / (2 (1 + nu)).
+    assert mat.tangential_modulus == pytest.approx(mat.shear_modulus / (2 * (2 - mat.poisson)), rel=1e-14)
+    # A file without the F_t column (runs before it was dumped) books the normal springs.
+    _local_dump(dump, 7, [(1, 2, 2 * r - delta, 0.0)])
+    assert dem.contact_energy(dump, radii, e_star, gamma, g_eff=mat.tangential_modulus)[7] == pytest.approx(
+        normal, rel=1e-12
+    )
+
+
 @pytest.fixture(scope="module")
 def tiny_earth(tmp_path_factory, seeded_cache, tiny_earth_bed):
     root = seeded_cache(tmp_path_factory.mktemp("audit-cache"))
@@ -121,10 +155,11 @@ def test_a_sound_impact_passes_its_audit_with_energy_conserved(tiny_earth):
     spec = dem.ImpactSpec(speed=0.3, angle_deg=30.0, location=0.3, t_max=3.0)
     imp = dem.run_impact(earth, bed, dem.Numerics(), spec, root=root)
     a = imp.info["audit"]
-    assert a["audit"] == "ok" and a["audit_basis"] == "sampled"
+    assert a["audit"] == "ok" and a["audit_basis"] == dem.TANGENTIAL_BASIS
     # Mechanical plus contact energy never rises by more than round-off: the disc's
     # energy goes into damping and friction, and the elastic energy the disc loads into
-    # the bed's contacts is counted (without it the rise is ~1e-2 release energies).
+    # the bed's contacts, normal and tangential springs, is counted (without it the rise
+    # is ~1e-2 release energies).
     assert a["energy_gain"] < 1e-5
     assert a["contacts_kept"] >= 0.25
     # The exact largest grain overlap at the output steps, below the force bound.

@@ -103,7 +103,7 @@ def tiny_pad(tmp_path_factory):
 def test_a_tiny_bed_pad_impact_is_rigid_and_passes_its_audit(tiny_pad):
     _, plan, imp = tiny_pad
     a = imp.info["audit"]
-    assert a["audit"] == "ok" and a["audit_basis"] == "sampled"
+    assert a["audit"] == "ok" and a["audit_basis"] == dem.TANGENTIAL_BASIS
     # The body's energy (ke/rigid, erotate/rigid, weight) with the grains' and the contacts':
     # it never rises beyond round-off.
     assert a["energy_gain"] < 1e-5
