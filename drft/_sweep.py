@@ -111,6 +111,22 @@ def _queue_order(y0: np.ndarray, k_coh: np.ndarray) -> np.ndarray:
     return np.lexsort((-np.hypot(y0[:, U], y0[:, W]), -np.asarray(k_coh)))
 
 
+def _row_coefficients(body, medium: Medium, gs: Sequence[float], cs: Sequence[float]):
+    """`Coefficients` of every group present (the model forms' too) as (n,) arrays, row i
+    at gravity gs[i] [m/s^2] with cohesion cs[i] [Pa] (`medium.cohesion` replaced).
+
+    The groups depend on (gravity, cohesion) only, so `coefficients` runs once per distinct
+    pair: a sweep over draws repeats the grid's few pairs over thousands of rows.
+    """
+    pairs = {}
+    for g, c in zip(gs, cs, strict=True):
+        if (g, c) not in pairs:
+            pairs[g, c] = coefficients(body, dataclasses.replace(medium, cohesion=c), g)
+    return jax.tree_util.tree_map(
+        lambda *q: np.array(q, dtype=float), *(pairs[g, c] for g, c in zip(gs, cs, strict=True))
+    )
+
+
 def _follow_batch(run, y0, k, v_esc, apex, geometry=None):
     """`run(y0, k, obs0)` -> BatchResult, its flights followed to their landing
     (`drft._flight`); returns the first BatchResult and per-row t_end, y_end, status codes,
@@ -249,13 +265,7 @@ def sweep(
     arr = np.array(rows)
     n = len(rows)
     y0 = np.stack([initial_state(body, g, v, ang, start=start) for g, v, ang, _ in rows])
-    # The groups depend on (gravity, cohesion) only: one `coefficients` call per pair.
-    groups = {}
-    for g, _, _, c in rows:
-        if (g, c) not in groups:
-            groups[g, c] = coefficients(body, dataclasses.replace(medium, cohesion=c), g)
-    # Every group present (the model forms' too), one row per case.
-    k = jax.tree_util.tree_map(lambda *q: np.array(q, dtype=float), *(groups[g, c] for g, _, _, c in rows))
+    k = _row_coefficients(body, medium, [r[0] for r in rows], [r[3] for r in rows])
     a = body.half_width
     g_arr = arr[:, 0]
     vu = np.sqrt(g_arr * a)
@@ -558,13 +568,7 @@ def sweep_draws(
     nominal = sweep(**kwargs, chunk=chunk, stop_when_decided=True, sensitivity=False)
     n = len(nominal.outcome)
     y0 = nominal.batch.ys[:, 0]
-    k = jax.tree_util.tree_map(
-        lambda *q: np.array(q, dtype=float),
-        *(
-            coefficients(impactor, dataclasses.replace(medium, cohesion=float(c)), float(g))
-            for g, c in zip(nominal.g, nominal.cohesion, strict=True)
-        ),
-    )
+    k = _row_coefficients(impactor, medium, nominal.g.tolist(), nominal.cohesion.tolist())
     # Rows draw-major: draw d of case j is row d n + j.
     kk = eqx.tree_at(
         lambda q: [getattr(q, name) for name in groups],
