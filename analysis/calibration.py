@@ -525,6 +525,9 @@ def bootstrap(
     release points (`EnsembleTargets.releases`) drawn with replacement (a member's weight
     is its release point's count), started from `k0`.
 
+    The groups are `calibrate`'s: the paper's three, then those of the model forms k0
+    carries (`k0.forms`, e.g. k_pull, k_rise), each fitted unless named in `fixed`.
+
     Arguments:
         targets: the ensembles. k0: start of every refit. n: resamples, >= 2.
         seed: of the resampling (numpy `default_rng`). **kw: passed to `calibrate`
@@ -532,18 +535,23 @@ def bootstrap(
 
     Returns:
         dict with, per group, its mean over the converged refits and `<name>_boot` (their
-        standard deviation) [-], `n_boot` (refits) and `n_converged`: refits that did not
+        standard deviation; 0 for a fixed group) [-], `groups` (the names, k_alpha, k_lam,
+        k_coh, then `k0.forms`), `n_boot` (refits) and `n_converged`: refits that did not
         converge are left out of the statistics and counted here.
 
     Raises:
-        ParameterError: `targets` not `EnsembleTargets`; `n` not an integer >= 2.
+        ParameterError: `targets` not `EnsembleTargets`; `k0` not `drft.Coefficients`;
+            `n` not an integer >= 2; any `calibrate` argument error.
     """
     if not isinstance(targets, EnsembleTargets):
         raise drft.ParameterError(
             "targets", type(targets).__name__, "EnsembleTargets (from ensemble_targets)"
         )
+    if not isinstance(k0, drft.Coefficients):
+        raise drft.ParameterError("k0", type(k0).__name__, "a drft.Coefficients")
     if isinstance(n, bool) or not isinstance(n, int) or n < 2:
         raise drft.ParameterError("n", n, "an integer >= 2")
+    names = _NAMES + k0.forms
     points = sorted({p for rel in targets.releases for p in rel if p})
     base = np.asarray(targets.weights)
     rng = np.random.default_rng(seed)
@@ -560,12 +568,13 @@ def bootstrap(
             continue
         f = calibrate(targets.reweighted(w), k0, **kw)
         if f["converged"]:
-            fits.append([f[name] for name in _NAMES])
-    arr = np.array(fits).reshape(-1, 3)
-    out = {"n_boot": n, "n_converged": len(fits)}
-    for i, name in enumerate(_NAMES):
+            fits.append([f[name] for name in names])
+    arr = np.array(fits).reshape(-1, len(names))
+    out = {"n_boot": n, "n_converged": len(fits), "groups": names}
+    for i, name in enumerate(names):
         out[name] = float(arr[:, i].mean()) if len(fits) else float("nan")
-        out[f"{name}_boot"] = float(arr[:, i].std(ddof=1)) if len(fits) > 1 else float("nan")
+        # About the first refit: a fixed group's spread is exactly 0, not rounding noise.
+        out[f"{name}_boot"] = float((arr[:, i] - arr[0, i]).std(ddof=1)) if len(fits) > 1 else float("nan")
     return out
 
 

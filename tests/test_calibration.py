@@ -450,3 +450,51 @@ def test_ensemble_fit_recovers_the_groups_of_a_drft_ensemble():
     assert 0 < fit["k_alpha_err"] < 0.5 * fit["k_alpha"] and fit["k_coh_err"] == 0.0
     unconverged = calibrate(tg, k0, fixed=("k_coh",), max_iterations=1)
     assert not unconverged["converged"]
+
+
+def _release_ensemble(truth, forms):
+    """One DRFT ensemble at the groups `truth`: three members, one per release point, at
+    DRFT's displacement scaled by 1.03, 1 and 0.97 (their mean is DRFT itself)."""
+    from analysis.calibration import ENSEMBLE_SETTINGS, EnsembleTargets, positions
+
+    y0 = np.zeros((1, drft.N_STATE))
+    y0[0, drft.STATE.z], y0[0, drft.STATE.u], y0[0, drft.STATE.w] = 1.0, 3.0, -2.0
+    t = jnp.linspace(0.0, 2.5, 26)
+    shell = EnsembleTargets(
+        t, jnp.asarray(y0), jnp.zeros((1, 1, len(t), 2)), jnp.ones((1, 1)), 1, ("e",), (("r",),), (("s",),)
+    )
+    p = np.asarray(positions(jnp.log(jnp.asarray(truth)), shell, settings=ENSEMBLE_SETTINGS, forms=forms))[0]
+    mem = np.stack([p + c * (p - p[0]) for c in (0.03, 0.0, -0.03)])[None]
+    releases = (("s@0", "s@1", "s@2"),)
+    return EnsembleTargets(
+        t, jnp.asarray(y0), jnp.asarray(mem), jnp.ones((1, 3)), 6, ("e",), (("a", "b", "c"),), releases
+    )
+
+
+@pytest.mark.slow  # compiles the four-group fit (45 CPU-seconds; 106 s at load 8 on 2 cores)
+def test_bootstrap_fits_the_model_form_groups_and_recovers_them_within_its_spread():
+    """A pull-off ensemble: k_lam and the form's k_pull are fitted in every refit, both
+    land on the truth within their bootstrap spread, and fixed groups do not scatter."""
+    from analysis.calibration import ENSEMBLE_SETTINGS, bootstrap
+
+    truth = np.array([0.9, 0.25, 0.08, 0.05])  # k_alpha, k_lam, k_coh, k_pull
+    tg = _release_ensemble(truth, ("k_pull",))
+    k0 = drft.Coefficients(*(np.float64(v) for v in truth[:3] * (1.0, 1.2, 1.0)), k_pull=np.float64(0.03))
+    out = bootstrap(tg, k0, n=6, seed=1, fixed=("k_alpha", "k_coh"), settings=ENSEMBLE_SETTINGS)
+    assert out["groups"] == ("k_alpha", "k_lam", "k_coh", "k_pull")
+    assert out["n_boot"] == out["n_converged"] == 6
+    for name, true in (("k_lam", truth[1]), ("k_pull", truth[3])):
+        spread = out[f"{name}_boot"]
+        # Resampled release points move the fit (a spread > 0), but not past a quarter of it.
+        assert 0.0 < spread < 0.25 * true
+        assert abs(out[name] - true) <= 2.0 * spread
+    for name, start in (("k_alpha", truth[0]), ("k_coh", truth[2])):
+        assert out[name] == pytest.approx(start, rel=1e-12) and out[f"{name}_boot"] == 0.0
+
+
+def test_bootstrap_refuses_a_start_that_is_not_coefficients_before_solving():
+    from analysis.calibration import bootstrap
+
+    tg = _ensembles(np.zeros((1, 2, 3, 2)), n_pre=1)
+    with pytest.raises(drft.ParameterError, match=r"^k0 = 'tuple' is invalid; accepted: a drft.Coefficients"):
+        bootstrap(tg, (1.0, 1.0, 0.0))
