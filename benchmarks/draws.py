@@ -9,7 +9,9 @@ the baseline, timed in the same process. Both are warm: the plain sweep's second
 the draws after a warm-up batch of the same shape whose rows start at rest (one step
 each), so the compilation is not timed and the warm-up costs no integration. Prints
 trajectories per second of each (median of `--repeat` timed runs), their ratio, the draws'
-wall time and the fraction of cases whose outcome varies between draws.
+wall time and CPU time (CPU time over `DRFT_THREADS` estimates the wall time on unshared
+cores, less sensitive to other jobs than the wall time), the load average before and after,
+and the fraction of cases whose outcome varies between draws.
 
     python benchmarks/draws.py [--draws 64] [--spread 0.1] [--seed 0] [--repeat 3]
 """
@@ -28,12 +30,14 @@ import drft
 
 
 def _timed(fn, repeat: int):
-    times, out = [], None
+    """Median wall time [s], median CPU time of the process [s] (all threads), last result."""
+    times, cpus, out = [], [], None
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = fn()
         times.append(time.perf_counter() - t0)
-    return statistics.median(times), out
+        cpus.append(time.process_time() - c0)
+    return statistics.median(times), statistics.median(cpus), out
 
 
 def main() -> None:
@@ -53,7 +57,7 @@ def main() -> None:
     )
     cohesions = [drft.tensile_strength_fit(g) for g in drft.PAPER_GAMMA_S]
     res = drft.sweep(cohesions=cohesions)  # compiles
-    plain, res = _timed(lambda: drft.sweep(cohesions=cohesions), args.repeat)
+    plain, plain_cpu, res = _timed(lambda: drft.sweep(cohesions=cohesions), args.repeat)
     n = len(res.outcome)
     # Warm-up of the draws' batch shape: rows at rest below the surface end at the first step.
     rest = np.zeros((args.draws * n, drft.N_STATE))
@@ -63,16 +67,26 @@ def main() -> None:
         rest, drft.Coefficients(ones, ones, ones), stop_when_decided=True, samples=False, chunk=32
     )
     spread = {"zeta": args.spread, "lam": args.spread, "cohesion": args.spread}
-    draws, out = _timed(
+    draws, draws_cpu, out = _timed(
         lambda: drft.sweep_draws(args.draws, spread=spread, seed=args.seed, cohesions=cohesions), args.repeat
     )
     varies = float(np.mean(np.max(out.probability, axis=1) < 1.0))
     total = args.draws * n
     rate_plain, rate_draws = n / plain, total / draws
-    print(f"plain sweep: {n} trajectories in {plain:.2f} s warm ({rate_plain:.0f} trajectories/s)")
+    print(
+        f"plain sweep: {n} trajectories in {plain:.2f} s warm ({rate_plain:.0f} trajectories/s), "
+        f"{plain_cpu:.2f} CPU-s"
+    )
     print(
         f"draws: {args.draws} x {n} = {total} trajectories in {draws:.1f} s warm "
         f"({rate_draws:.0f} trajectories/s); ratio draws/plain {rate_draws / rate_plain:.2f}"
+    )
+    # The batch splits into DRFT_THREADS parts of equal work: CPU time over them is about
+    # the wall time of cores no other job shares (other jobs still cost some cache).
+    threads = drft._simulate._POOL_THREADS
+    print(
+        f"draws CPU time {draws_cpu:.1f} CPU-s ({1e3 * draws_cpu / total:.2f} ms per trajectory): "
+        f"{draws_cpu / threads:.1f} s on {threads} unshared cores; load average {os.getloadavg()[0]:.1f} at the end"
     )
     print(f"cases whose outcome varies between draws (spread {args.spread:g}): {varies:.2f}")
 
