@@ -19,7 +19,7 @@ GRID = {
 }
 
 
-@pytest.mark.slow  # compiles the refilling solver (about 20 CPU-seconds)
+@pytest.mark.slow  # compiles the refilling solver (14 CPU-seconds)
 def test_each_draw_is_the_solve_of_its_own_groups_alone():
     """Reference: every draw run by itself (its 36 rows alone in the batch), each row's
     groups from its own `drft.coefficients` call times the draw's factors, classified
