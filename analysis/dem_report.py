@@ -297,7 +297,29 @@ def missing_section(ref: dict, out: Path) -> list[str]:
     if failed:
         md += ["", "Runs that ran and failed (listed as failed, never as outcomes):", ""]
         md += [f"- {m}" for m in failed]
+    if any("Non-numeric atom coords" in m and "bennu" in m for m in failed):
+        md += ["", _MINDLIN_SINGULARITY]
     return md
+
+
+#: Why a Bennu impact at the paper's stiffness stops with `Non-numeric atom coords`
+#: (diagnosed on the crashed run by dumping every pair every 20 steps before the crash).
+_MINDLIN_SINGULARITY = (
+    "Why the Bennu impact at the paper's stiffness crashed (`Non-numeric atom coords`, diagnosed 22 December "
+    "2026): at Bennu's gravity the paper's E gives grain overlaps of about 1e-10 m, 1e-7 of a grain radius "
+    "(about 900 and 2900 times less than at the Moon and the Earth), so the first overlap of a new contact "
+    "can round to exactly 0.0 in double precision. LAMMPS's Mindlin law (`tangential mindlin`) caps a "
+    "slipping contact's force by dividing by its tangential stiffness 8 G_eff a, which is 0 at zero contact "
+    "radius: the contact's force becomes NaN and the run stops. In the crashed run this happened at step "
+    "4,199,940 (t = 22.4 s, the disc rolling on the surface), between grains 931 and 982, whose distance "
+    "equalled their radius sum to the last digit; the energy had fallen monotonically until then. It is the "
+    "implementation's singularity, not a time-step error: half the step makes such events more likely (the "
+    "approach per step is smaller against the same rounding). What removes it: the force-history variant "
+    "(`tangential mindlin/force`, no division) with the Bennu bed relaxed under it (a hand-over from "
+    "`mindlin` would read stored displacements as forces), first checked against `mindlin` at the Earth "
+    "within the null control's chaos floor; or resuming a crashed run from a checkpoint (a perturbation at "
+    "the level of rounding, which the null control shows the outcome statistics do not depend on)."
+)
 
 
 def findings_section(claims: pd.DataFrame, ref: dict, obs: pd.DataFrame | None) -> list[str]:

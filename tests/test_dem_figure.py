@@ -138,3 +138,23 @@ def test_missing_tasks_are_priced_once_per_shared_stage_with_their_reason():
     assert priced["core_hours"].iloc[1] < alone["core_hours"].iloc[0]
     assert priced["core_hours"].sum() == pytest.approx(priced["cumulative_core_hours"].iloc[-1])
     assert len(dem.price_missing(tasks, {"missing": []})) == 0
+
+
+def test_a_bennu_crash_is_explained_beside_its_failed_run(ref, tmp_path):
+    """The report's 'not yet computed' section lists a crashed run as failed and, for a
+    Bennu crash at non-numeric coordinates, says why (the Mindlin law's singularity at zero
+    contact radius); a run that crashed otherwise gets no such paragraph."""
+    from analysis.dem_report import missing_section
+
+    crash = (
+        "impact bennu bennu-gamma 0.0 loc 0.3 (impact-08aa failed: ERROR on proc 0: Non-numeric atom coords)"
+    )
+    md = "\n".join(
+        missing_section({**ref, "provenance": {**ref["provenance"], "missing": [crash]}}, tmp_path)
+    )
+    assert f"- {crash}" in md and "8 G_eff a" in md and "mindlin/force" in md
+    other = crash.replace("Non-numeric atom coords", "Lost atoms")
+    md = "\n".join(
+        missing_section({**ref, "provenance": {**ref["provenance"], "missing": [other]}}, tmp_path)
+    )
+    assert f"- {other}" in md and "8 G_eff a" not in md
