@@ -502,7 +502,7 @@ def test_audit_columns_come_from_the_stage_or_the_audit_module(fake_lammps, tmp_
     root, out = _exported(fake_lammps, tmp_path)
     runs = pd.read_csv(out / "map_runs.csv")
     assert list(runs.columns[-len(AUDIT_COLUMNS) :]) == list(AUDIT_COLUMNS)  # as in the bundle
-    assert set(runs["audit"]) == {"ok"} and set(runs["audit_basis"]) == {"sampled"}
+    assert set(runs["audit"]) == {"ok"} and set(runs["audit_basis"]) == {dem.TANGENTIAL_BASIS}
     # Rows from before the audit carried next to audited ones: their audit is filled from
     # what they recorded (here nothing: unaudited), never left blank (blank is not passing).
     legacy = tmp_path / "legacy"
