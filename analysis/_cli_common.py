@@ -74,6 +74,7 @@ MEDIUM_FLAGS = {
     "friction_angle_deg": "--friction-angle",
     "pull_off": "--pull-off",
     "surface_rise": "--surface-rise",
+    "drag_depth": "--drag-depth",
     "bulk_density": "--bulk-density",
     "cohesion_mc": "--mc-cohesion",
     "escape_apex": "--escape-apex",
@@ -338,6 +339,13 @@ def medium_args(p: argparse.ArgumentParser) -> None:
         "a the radius or the --shape half-width (default: none, the paper's fixed surface)",
     )
     p.add_argument(
+        "--drag-depth",
+        type=float,
+        default=None,
+        help="model form: the inertial drag of an element at depth d grows as (1 + this [-] x d / a), "
+        "a the radius (default: none, the paper's depth-independent lambda)",
+    )
+    p.add_argument(
         "--mc-cohesion",
         type=float,
         default=None,
@@ -521,7 +529,7 @@ def medium_from(args, impactor: drft.Impactor, cohesion: float | None = None) ->
             raise ParameterError(
                 f"--{flag.replace('_', '-')}", getattr(args, flag), "only with --friction-angle"
             )
-    kw = _given(args, ("packing", "lam", "zeta", "alpha_model", "pull_off", "surface_rise"))
+    kw = _given(args, ("packing", "lam", "zeta", "alpha_model", *drft.MEDIUM_FORMS))
     if getattr(args, "density", None) is not None:
         kw["grain_density"] = args.density
     if cohesion is not None:
@@ -551,7 +559,7 @@ def _soil_medium(args, cohesion: float | None) -> drft.Medium:
         cohesion_mc=args.mc_cohesion or 0.0,
         **kw,
     )
-    m = dataclasses.replace(m, **_given(args, ("pull_off", "surface_rise")))
+    m = dataclasses.replace(m, **_given(args, drft.MEDIUM_FORMS))
     return (
         m if cohesion is None or args.mc_cohesion is not None else dataclasses.replace(m, cohesion=cohesion)
     )

@@ -399,7 +399,7 @@ def calibrate(
             is the Bond-scaled hypothesis), or `EnsembleTargets` (sets of DEM impacts).
         k0: the start; entries named in `fixed` keep their k0 value (which may be 0, e.g.
             `k_coh` for a cohesionless bed), the others must be > 0 (fitted in log form).
-            The groups of the model forms k0 carries (`k0.forms`: k_pull, k_rise) are
+            The groups of the model forms k0 carries (`k0.forms`: k_pull, k_rise, k_deep) are
             fitted with the paper's three.
         fixed: names among k_alpha, k_lam, k_coh (and k0's form groups) held at k0.
         max_iterations: optimiser (Levenberg-Marquardt) iterations, >= 1; `converged` is

@@ -89,7 +89,7 @@ SKILL_UNITS = {
     "holdout": "- (what is held out: locations, cells, moon-from-earth)",
     "split": "- (train: impacts the fit saw; held-out: the rest)",
     "model": "- (paper: the paper's default coefficients; fit: calibrated on the train split; "
-    "pull-off, surface-rise: the model forms, calibrated alike)",
+    "pull-off, surface-rise, deep-drag: the model forms, calibrated alike)",
     "bond_dem": "- (DEM Bond number rho g a^2 / gamma_s; inf when cohesionless)",
     "n_impacts": "- (DEM impacts scored)",
     "outcome_agreement": "- (fraction of impacts whose DEM outcome DRFT gives)",
@@ -116,6 +116,8 @@ FIT_COLUMNS = [
     "k_pull_err",
     "k_rise",
     "k_rise_err",
+    "k_deep",
+    "k_deep_err",
     "rms",
     "n_ensembles",
     "n_impacts",
@@ -138,6 +140,8 @@ FIT_UNITS = {
     "k_pull_err": "- (standard error, Jacobian covariance; 0 when held fixed)",
     "k_rise": "- (chi, free-surface rise per depth and |v|^2 / (2 g a); model surface-rise, NaN for the others)",
     "k_rise_err": "- (standard error, Jacobian covariance; 0 when held fixed)",
+    "k_deep": "- (q, growth of the inertial drag per depth / a; model deep-drag, NaN for the others)",
+    "k_deep_err": "- (standard error, Jacobian covariance; 0 when held fixed)",
     "rms": "a (objective's rms residual per coordinate)",
     "n_ensembles": "- (cells fitted)",
     "n_impacts": "- (DEM impacts fitted)",
@@ -342,8 +346,9 @@ def fit_models(
     with k_alpha and k_lam from the cohesionless fit (the grains' friction is the same;
     cohesion adds one group), starting from the paper's cohesion at that Bo. A model form
     (`model`, a key of `MODEL_FORMS`) adds its group where it acts: the pull-off stress
-    k_pull beside k_coh at a finite Bo (it is 0 in a cohesionless bed), the surface rise
-    k_rise beside k_alpha and k_lam at Bo = inf (then kept at the finite Bo).
+    k_pull beside k_coh at a finite Bo (it is 0 in a cohesionless bed); the surface rise
+    k_rise or the drag's depth growth k_deep beside k_alpha and k_lam at Bo = inf (then
+    kept at the finite Bo).
 
     `pad`: per Bond number, the (ensembles, members) the targets are padded to
     (`calibration.pad_targets`: fits of one size share one compilation). `base`: a
@@ -400,8 +405,17 @@ def fit_models(
 
 #: The calibrated models of the skill table (`model` column): `fit`, the paper's three
 #: groups; each model form with the start of the group it adds (`drft.Medium.pull_off`:
-#: k_pull a multiple of the paper's k_coh; `drft.Medium.surface_rise`: chi).
-MODEL_FORMS = {"fit": {}, "pull-off": {"k_pull": 1.0}, "surface-rise": {"k_rise": 0.5}}
+#: k_pull a multiple of the paper's k_coh; `drft.Medium.surface_rise`: chi;
+#: `drft.Medium.drag_depth`: q, the drag doubled two radii down).
+MODEL_FORMS = {
+    "fit": {},
+    "pull-off": {"k_pull": 1.0},
+    "surface-rise": {"k_rise": 0.5},
+    "deep-drag": {"k_deep": 0.5},
+}
+
+#: The form groups that act only in a cohesive bed (their model reuses `fit`'s Bo = inf fit).
+_COHESIVE_GROUPS = ("k_pull",)
 
 
 def _fit_rows(hold: str, fits: list[dict]) -> list[dict]:
@@ -494,7 +508,7 @@ def skill_table(
         fitted, fit_dicts, base = {}, {}, None
         for name in models:
             # A model form that only acts in cohesive beds reuses `fit`'s Bo = inf fit.
-            reuse = base if "k_rise" not in MODEL_FORMS.get(name, {}) else None
+            reuse = base if set(MODEL_FORMS.get(name, {})) <= set(_COHESIVE_GROUPS) else None
             if reuse is not None:
                 reuse = reuse | {"model": name}
             fits = fit_models(

@@ -16,7 +16,7 @@ _jax.config.update("jax_enable_x64", True)
 from ._alpha import LI2013_COEFFICIENTS, li2013_generic, li2013_plate_drag_generic
 from ._envelope import VALIDITY_ENVELOPE, EnvelopeRange
 from ._errors import ParameterError
-from ._model import ALPHA_MODELS, PAPER_ALPHA_X, Impactor, Medium, SolverSettings, default_zeta
+from ._model import ALPHA_MODELS, MEDIUM_FORMS, PAPER_ALPHA_X, Impactor, Medium, SolverSettings, default_zeta
 from ._observe import Flight, Observables
 from ._outcome import (
     CLASSIFIER_VERSION,
@@ -79,6 +79,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "ALPHA_MODELS",
+    "MEDIUM_FORMS",
     "BODIES",
     "Body",
     "BatchResult",

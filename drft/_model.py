@@ -17,6 +17,10 @@ __all__ = ["Impactor", "Medium", "SolverSettings", "PAPER_ALPHA_X", "default_zet
 
 ALPHA_MODELS = ("li2013", "normal")
 
+#: The `Medium` fields of the optional model forms (None: the paper's model), in the order
+#: of their groups in `drft.FORM_GROUPS`.
+MEDIUM_FORMS = ("pull_off", "surface_rise", "drag_depth")
+
 
 def default_zeta(alpha_model: str) -> float:
     """zeta [N/m^3, at Earth gravity] giving a vertical plate the paper's alpha_x = 1.12 N/cm^3.
@@ -155,6 +159,10 @@ class Medium(eqx.Module):
             chi p |v|^2 / (2 g a) above the bed [m], p the lowest point's depth [m], |v|
             the speed [m/s], a the radius (a shape's half-width) [m], chi = this [-],
             >= 0 (`drft.tractions`). None (default): the paper's fixed surface.
+        drag_depth: model form "deepening inertial drag": the inertial traction
+            lambda rho_c (v.n)^2 of an element at depth d [m] is multiplied by
+            (1 + q d / a), a the radius [m], q = this [-], >= 0 (`drft.tractions`). None
+            (default): the paper's depth-independent lambda.
     """
 
     grain_density: float = GRAIN_DENSITY
@@ -165,6 +173,7 @@ class Medium(eqx.Module):
     zeta: float | None = None
     pull_off: float | None = None
     surface_rise: float | None = None
+    drag_depth: float | None = None
 
     def __check_init__(self):
         check_positive("grain_density", self.grain_density, "kg/m^3")
@@ -177,7 +186,7 @@ class Medium(eqx.Module):
             check_range("zeta", self.zeta, 0.0, math.inf, hi_open=True, unit="N/m^3")
         elif callable(self.alpha_model):
             raise ParameterError("zeta", None, "a number >= 0 N/m^3 when alpha_model is a callable")
-        for name in ("pull_off", "surface_rise"):
+        for name in MEDIUM_FORMS:
             if getattr(self, name) is not None:
                 check_range(name, getattr(self, name), 0.0, math.inf, hi_open=True)
 

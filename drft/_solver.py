@@ -27,7 +27,7 @@ import numpy as np
 
 from ._alpha import LI2013_COEFFICIENTS
 from ._errors import ParameterError, check_positive, check_range
-from ._model import Impactor, Medium, SolverSettings
+from ._model import MEDIUM_FORMS, Impactor, Medium, SolverSettings
 from ._observe import DECIDED, observe_step
 from ._presets import EARTH_GRAVITY
 from ._state import DISC_INERTIA, N_STATE, OMEGA, PHI, STATUS, WETTED, WORK, Status, U, W, X, Z, status_code
@@ -53,8 +53,9 @@ DT0 = 0.01
 class Coefficients(eqx.Module):
     """The dimensionless groups of one trajectory (arrays, so they can be vmapped).
 
-    The last two are the optional model forms (`Medium.pull_off`, `Medium.surface_rise`);
-    None (the default) is the paper's model, which then runs exactly as without them.
+    The last three are the optional model forms (`Medium.pull_off`, `Medium.surface_rise`,
+    `Medium.drag_depth`); None (the default) is the paper's model, which then runs exactly
+    as without them.
 
     Attributes:
         k_alpha: zeta / (pi rho_imp g_E): quasi-static stiffness, gravity-independent
@@ -65,6 +66,8 @@ class Coefficients(eqx.Module):
             elements leaving the grains (n.v < 0); None: no pull-off.
         k_rise: chi [-], the rise of the effective free surface per unit of lowest-point
             depth and of kinetic energy |v|^2 / 2 [g a]; None: the free surface stays at z = 0.
+        k_deep: q [-], the growth of the inertial traction with an element's depth, the
+            factor (1 + q depth) with depth over a; None: lambda is depth-independent.
     """
 
     k_alpha: jax.Array
@@ -72,6 +75,7 @@ class Coefficients(eqx.Module):
     k_coh: jax.Array
     k_pull: jax.Array | None = None
     k_rise: jax.Array | None = None
+    k_deep: jax.Array | None = None
 
     @property
     def forms(self) -> tuple[str, ...]:
@@ -80,7 +84,7 @@ class Coefficients(eqx.Module):
 
 
 #: The optional groups of the model forms, in `Coefficients` order.
-FORM_GROUPS = ("k_pull", "k_rise")
+FORM_GROUPS = ("k_pull", "k_rise", "k_deep")
 
 
 def coefficients(impactor: Impactor, medium: Medium, g: float) -> Coefficients:
@@ -90,7 +94,7 @@ def coefficients(impactor: Impactor, medium: Medium, g: float) -> Coefficients:
     check_positive("gravity", g, "m/s^2")
     if not isinstance(impactor, Impactor):
         # The model forms live in the disc's tractions; other shapes have their own.
-        for name in ("pull_off", "surface_rise"):
+        for name in MEDIUM_FORMS:
             if getattr(medium, name) is not None:
                 raise ParameterError(
                     name, getattr(medium, name), "None (the model forms are the disc's) for this shape"
@@ -109,6 +113,7 @@ def coefficients(impactor: Impactor, medium: Medium, g: float) -> Coefficients:
         k_coh=jnp.asarray(k_coh),
         k_pull=None if medium.pull_off is None else jnp.asarray(medium.pull_off * k_coh),
         k_rise=None if medium.surface_rise is None else jnp.asarray(float(medium.surface_rise)),
+        k_deep=None if medium.drag_depth is None else jnp.asarray(float(medium.drag_depth)),
     )
 
 
@@ -242,9 +247,9 @@ def quasi_static_traction(cs, sn, vx, vz, depth, k: Coefficients, alpha_model: s
 def tractions(y, k: Coefficients, alpha_model: str | Callable, n_gauss: int, cohesion_depth: float = 0.0):
     """Net dimensionless force (Fx, Fz), torque, traction power and wetted length on the disc.
 
-    The paper's model (`k.k_pull` and `k.k_rise` None): the quasi-static traction alpha |z|,
-    the inertial pressure k_lam (v.n)^2 and the cohesive pressure k_coh on the wetted
-    leading arc. Two optional model forms (`Coefficients`, set from `Medium`):
+    The paper's model (`k.k_pull`, `k.k_rise` and `k.k_deep` None): the quasi-static traction
+    alpha |z|, the inertial pressure k_lam (v.n)^2 and the cohesive pressure k_coh on the
+    wetted leading arc. Three optional model forms (`Coefficients`, set from `Medium`):
 
     - pull-off (`k_pull`): the submerged elements leaving the grains (n.v < 0, the wetted
       trailing arc, two more fixed quadrature pieces whose ends move continuously) are held
@@ -258,6 +263,17 @@ def tractions(y, k: Coefficients, alpha_model: str | Callable, n_gauss: int, coh
       The structural correction of Agarwal et al. (2021, Sci. Adv. 7, eabe0631; their text
       was not at hand, so the form here is this description: a surface that moves with the
       disc's speed); it vanishes before contact (p = 0), so nothing acts in flight.
+    - deepening inertial drag (`k_deep`): the inertial pressure of an element at depth d [a]
+      is k_lam (v.n)^2 (1 + q d). What motivates a depth and not a rate dependence: against
+      the bundled DEM the paper's DRFT is too shallow at low Froude number and too deep at
+      high (-0.5 a at Fr 3.7, +0.8 a at Fr 23.8), so no single lambda fits both ends; a
+      drag rising faster than v^2 (a rate exponent) is not what granular impact data show
+      (the inertial term is v^2 from low speeds, Katsuragi & Durian 2007, Nat. Phys. 3,
+      420), while the fast impacts are the deep ones, and fits of the force law
+      f(z) + h(z) v^2 to impact data find the inertial coefficient h growing with depth
+      (Clark & Behringer 2013, EPL 101, 64001; cited from memory, the text was not at
+      hand): the grains the disc must set moving are more confined, and more of them,
+      the deeper it is. The factor is 1 at the surface, so the first touch is the paper's.
 
     Arguments:
         cohesion_depth: depth over which the cohesive traction ramps up linearly from 0 to
@@ -288,7 +304,8 @@ def tractions(y, k: Coefficients, alpha_model: str | Callable, n_gauss: int, coh
         return 1.0 if cohesion_depth == 0 else jnp.minimum(d / cohesion_depth, 1.0)
 
     coh = k.k_coh if cohesion_depth == 0 else k.k_coh * ramp(depth)
-    normal = k.k_lam * vn * vn + coh
+    inertial = k.k_lam * vn * vn if k.k_deep is None else k.k_lam * vn * vn * (1.0 + k.k_deep * depth)
+    normal = inertial + coh
     fx_el = qx - normal * cs
     fz_el = qz - normal * sn
     fx = jnp.sum(wts * fx_el)

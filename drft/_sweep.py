@@ -21,7 +21,7 @@ from ._flight import (
     runout,
     shift_times,
 )
-from ._model import Impactor, Medium, SolverSettings
+from ._model import MEDIUM_FORMS, Impactor, Medium, SolverSettings
 from ._observe import B_EXIT, F_PEAK, N_FL, T_C, T_DEC, T_EXIT, X_C, Z_MIN
 from ._outcome import OUTCOMES, OutcomeThresholds, classify_observed, outcome_margins
 from ._paper import PAPER_ANGLES, PAPER_SPEEDS
@@ -445,6 +445,7 @@ SPREAD_PARAMETERS = {
     "cohesion": ("k_coh", "k_pull"),
     "pull_off": ("k_pull",),
     "surface_rise": ("k_rise",),
+    "drag_depth": ("k_deep",),
 }
 
 
@@ -483,7 +484,7 @@ def _draw_factors(n_draws, spread, factors, medium: Medium, groups: tuple, seed)
         if isinstance(rel, bool) or not isinstance(rel, int | float) or not (math.isfinite(rel) and rel >= 0):
             raise ParameterError("medium_spread", f"{name}={rel}", "a relative spread REL >= 0 (finite)")
         hit = [groups.index(q) for q in SPREAD_PARAMETERS[name] if q in groups]
-        if name in ("pull_off", "surface_rise") and not hit:
+        if name in MEDIUM_FORMS and not hit:
             raise ParameterError(
                 "medium_spread", f"{name}={rel}", f"{name} spread only with a medium that has {name} set"
             )
