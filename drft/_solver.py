@@ -304,7 +304,9 @@ def tractions(y, k: Coefficients, alpha_model: str | Callable, n_gauss: int, coh
         return 1.0 if cohesion_depth == 0 else jnp.minimum(d / cohesion_depth, 1.0)
 
     coh = k.k_coh if cohesion_depth == 0 else k.k_coh * ramp(depth)
-    inertial = k.k_lam * vn * vn if k.k_deep is None else k.k_lam * vn * vn * (1.0 + k.k_deep * depth)
+    inertial = k.k_lam * vn * vn
+    if k.k_deep is not None:
+        inertial = inertial * (1.0 + k.k_deep * depth)
     normal = inertial + coh
     fx_el = qx - normal * cs
     fz_el = qz - normal * sn

@@ -1,4 +1,5 @@
-"""Issue 20 item 3: the model forms (pull-off on detachment, rising free surface) as options.
+"""Issue 20 item 3: the model forms (pull-off on detachment, rising free surface, deepening
+inertial drag) as options.
 
 The paper's model is the default and runs exactly as before the forms existed (bit for
 bit, hashed); each form is checked against a closed form of its own physics, and reaches
@@ -55,11 +56,15 @@ def _forces(y, k):
 
 def test_default_medium_is_the_papers_model():
     k = drft.coefficients(DISC, drft.Medium(cohesion=3.0), 9.81)
-    assert k.k_pull is None and k.k_rise is None and k.forms == ()
+    assert k.k_pull is None and k.k_rise is None and k.k_deep is None and k.forms == ()
     k = drft.coefficients(DISC, drft.Medium(cohesion=3.0, pull_off=0.5, surface_rise=2.0), 9.81)
     assert k.forms == ("k_pull", "k_rise")
     assert float(k.k_pull) == pytest.approx(0.5 * float(k.k_coh), rel=1e-15)
     assert float(k.k_rise) == 2.0
+    k = drft.coefficients(DISC, drft.Medium(drag_depth=0.7), 1.62)
+    assert k.forms == ("k_deep",) and float(k.k_deep) == 0.7
+    # The depth growth per radius is one number at every gravity (a dimensionless group).
+    assert float(drft.coefficients(DISC, drft.Medium(drag_depth=0.7), 9.81).k_deep) == 0.7
 
 
 @pytest.mark.slow
@@ -81,6 +86,59 @@ def test_forms_at_zero_are_the_papers_tractions_exactly():
     y = _states()
     base = _forces(y, _k())
     assert np.array_equal(_forces(y, _k(k_pull=np.float64(0.0), k_rise=np.float64(0.0))), base)
+    # q = 0 multiplies the inertial pressure by exactly 1, but XLA fuses the longer product
+    # differently (a few ulp); the default (k_deep None) runs the paper's expression itself.
+    np.testing.assert_allclose(_forces(y, _k(k_deep=np.float64(0.0))), base, rtol=1e-14, atol=1e-16)
+
+
+def test_forms_are_refused_for_other_shapes():
+    for name in drft.MEDIUM_FORMS:
+        with pytest.raises(drft.ParameterError, match=f"{name} = 0.5 is invalid; accepted: None"):
+            drft.coefficients(drft.Ellipse(a=0.01, b=0.005), drft.Medium(**{name: 0.5}), 9.81)
+
+
+@pytest.mark.parametrize("z", [0.3, -0.2, 0.9])
+def test_deep_drag_of_a_sinking_disc_is_the_depth_weighted_inertial_integral(z):
+    # Straight down at speed |w|, no spin: the wetted leading arc is the submerged arc
+    # (sin s < -z) within the lower half, the element's inertial pressure k_lam (w sin s)^2 grows by q depth,
+    # depth = -(z + sin s), along -n: the extra force is
+    # dFz = -int dp sin(s) ds = k_lam q w^2 int sin(s)^3 (z + sin s) ds, by adaptive
+    # quadrature (scipy) here.
+    from scipy.integrate import quad
+
+    w, q = -1.7, 0.6
+    y = np.zeros((1, drft.N_STATE))
+    y[0, drft.STATE.z], y[0, drft.STATE.w] = z, w
+    fx, fz, torque, power, wet = (_forces(y, _k(k_deep=np.float64(q))) - _forces(y, _k()))[0]
+    half = min(math.acos(z), math.pi / 2)  # the leading half-circle is the lower half
+    lo, hi = -math.pi / 2 - half, -math.pi / 2 + half
+    ref, _ = quad(lambda s: math.sin(s) ** 3 * (z + math.sin(s)), lo, hi, epsabs=1e-14, epsrel=1e-13)
+    dfz = 0.3 * q * w * w * ref
+    assert dfz > 0  # it resists the sinking
+    # The solver integrates the arc by the 8-node Gauss-Legendre rule (~1e-6 of the exact
+    # integral here): to round-off the rule's own value, to its error the exact one.
+    x, wts = np.polynomial.legendre.leggauss(8)
+    s = lo + 0.5 * (x + 1.0) * (hi - lo)
+    rule = 0.3 * q * w * w * 0.5 * (hi - lo) * np.sum(wts * np.sin(s) ** 3 * (z + np.sin(s)))
+    assert fz == pytest.approx(rule, rel=1e-12)
+    assert fz == pytest.approx(dfz, rel=3e-6)
+    assert fx == pytest.approx(0.0, abs=1e-13)
+    assert torque == pytest.approx(0.0, abs=1e-13)  # normal tractions: no torque
+    assert power == pytest.approx(fz * w, rel=1e-12)  # power = force . velocity (no spin)
+    assert wet == 0.0  # the wetted arc does not depend on the drag
+
+
+def test_deep_drag_only_takes_energy_and_is_nothing_at_the_surface():
+    y = _states()
+    d = _forces(y, _k(k_deep=np.float64(0.5))) - _forces(y, _k())
+    # The extra pressure is along -n on elements with n.v >= 0 at the centre's velocity;
+    # with spin an element's own velocity differs, so the power is checked without spin.
+    no_spin = y.copy()
+    no_spin[:, drft.STATE.omega] = 0.0
+    d0 = _forces(no_spin, _k(k_deep=np.float64(0.5))) - _forces(no_spin, _k())
+    assert np.all(d0[:, 3] <= 1e-15) and np.any(d0[:, 3] < -1e-3)
+    out = y[:, drft.STATE.z] >= 1.0
+    assert out.any() and np.all(d[out] == 0.0)
 
 
 def test_pull_off_on_a_rising_disc_is_the_stress_times_the_chord():
@@ -159,6 +217,9 @@ def test_forms_reach_the_sweep():
         ({"pull_off": -0.1}, "pull_off = -0.1 is invalid; accepted: [0, inf)"),
         ({"surface_rise": math.nan}, "surface_rise = nan is invalid"),
         ({"surface_rise": "1"}, "surface_rise = '1' is invalid"),
+        ({"drag_depth": -0.5}, "drag_depth = -0.5 is invalid; accepted: [0, inf)"),
+        ({"drag_depth": math.inf}, "drag_depth = inf is invalid; accepted: [0, inf)"),
+        ({"drag_depth": True}, "drag_depth = True is invalid"),
     ],
 )
 def test_bad_form_parameters_are_refused_by_name(kwargs, message):
@@ -245,6 +306,11 @@ def test_bad_draws_are_refused_before_any_integration(kwargs, message):
             "--shape = Ellipse(a=0.03, b=0.02, mass=",  # refused by sweep_draws: it runs the disc
         ),
         (["--pull-off", "-1"], "--pull-off = -1.0 is invalid; accepted: [0, inf)"),
+        (["--drag-depth", "-2"], "--drag-depth = -2.0 is invalid; accepted: [0, inf)"),
+        (
+            ["--draws", "4", "--medium-spread", "drag_depth=0.1"],
+            "drag_depth spread only with a medium that has drag_depth set",
+        ),
     ],
 )
 def test_cli_bad_draws_are_one_line_exit_2(flags, message, capsys, tmp_path):
@@ -309,7 +375,7 @@ def test_unknown_model_form_is_refused_by_name():
 
     from analysis.skill import MODEL_FORMS, fit_models
 
-    assert set(MODEL_FORMS) == {"fit", "pull-off", "surface-rise"}
+    assert set(MODEL_FORMS) == {"fit", "pull-off", "surface-rise", "deep-drag"}
     with pytest.raises(drft.ParameterError, match="model = 'drag' is invalid; accepted: one of"):
         fit_models(pd.DataFrame({"bond_dem": []}), t_split={}, model="drag")
 
@@ -330,3 +396,61 @@ def test_calibration_recovers_a_pull_off_stress_from_its_own_trajectory():
     fit = cal.calibrate([target], start, fixed=("k_alpha", "k_lam", "k_coh"), settings=cal.ENSEMBLE_SETTINGS)
     assert fit["converged"] and fit["groups"] == ("k_alpha", "k_lam", "k_coh", "k_pull")
     assert fit["k_pull"] == pytest.approx(0.05, rel=1e-3)
+
+
+def _dimless(tr):
+    """Trajectory in impactor units: t / sqrt(a/g), centre / a."""
+    return tr.t / math.sqrt(tr.radius / tr.g), tr.state[:, :2] / tr.radius
+
+
+@pytest.mark.slow
+def test_deep_drag_holds_the_disc_shallower_and_keeps_froude_similarity():
+    settings = drft.SolverSettings(rtol=1e-10, atol=1e-12, t_max=6.0)
+    medium = drft.Medium(drag_depth=1.5)
+    curves = []
+    for g in (drft.GRAVITY["earth"], drft.GRAVITY["moon"]):
+        v = drft.speed_from_froude(8.0, g)
+        curves.append(
+            _dimless(drft.simulate(gravity=g, speed=v, angle_deg=40.0, medium=medium, settings=settings))
+        )
+    (t0, y0), (t1, y1) = curves
+    n = min(len(t0), len(t1)) - 1  # the terminal sample can differ by a step
+    np.testing.assert_allclose(t1[:n], t0[:n], rtol=1e-12)
+    np.testing.assert_allclose(y1[:n], y0[:n], atol=1e-8)
+    v = drft.speed_from_froude(8.0, drft.GRAVITY["earth"])
+    _, paper = _dimless(drft.simulate(speed=v, angle_deg=40.0, settings=settings))
+    # Lowest centre height [a]: the deepening drag holds the disc shallower.
+    assert 1.0 - np.min(y0[:, 1]) < 1.0 - np.min(paper[:, 1])
+    assert np.min(paper[:, 1]) < 1.0  # the paper's disc does go in
+
+
+@pytest.mark.slow
+def test_deep_drag_reaches_the_sweep_and_its_draws():
+    deep = drft.Medium(drag_depth=1.0)
+    paper = drft.sweep(**GRID)
+    swept = drft.sweep(**GRID, medium=deep)
+    assert np.all(swept.max_depth <= paper.max_depth) and np.any(swept.max_depth < paper.max_depth)
+    res = drft.sweep_draws(6, spread={"drag_depth": 0.5}, seed=2, medium=deep, **GRID)
+    assert res.groups == ("k_alpha", "k_lam", "k_coh", "k_deep")
+    f = res.factors
+    assert np.all(f[:, :3] == 1.0) and np.all(f[:, 3] != 1.0)
+    assert np.allclose(res.probability.sum(axis=1) + res.failed, 1.0)
+
+
+@pytest.mark.slow
+def test_calibration_recovers_the_drag_depth_growth_from_its_own_trajectory():
+    from analysis import calibration as cal
+
+    y0 = np.zeros(drft.N_STATE)
+    y0[drft.STATE.z], y0[drft.STATE.u], y0[drft.STATE.w] = 1.0, 6.0, -5.0
+    t = np.linspace(0.0, 2.0, 41)
+    log_true = np.log([0.9, 0.25, 1e-300, 0.8])
+    base = cal.TargetTrajectory(t=t, xz=np.zeros((len(t), 2)), y0=y0)
+    xz = np.asarray(cal.positions(log_true, base, settings=cal.ENSEMBLE_SETTINGS, forms=("k_deep",)))
+    target = cal.TargetTrajectory(t=t, xz=xz, y0=y0)
+    start = drft.Coefficients(np.float64(0.9), np.float64(0.25), np.float64(0.0), k_deep=np.float64(0.3))
+    fit = cal.calibrate([target], start, fixed=("k_alpha", "k_coh"), settings=cal.ENSEMBLE_SETTINGS)
+    assert fit["converged"] and fit["groups"] == ("k_alpha", "k_lam", "k_coh", "k_deep")
+    assert fit["k_deep"] == pytest.approx(0.8, rel=1e-3)
+    assert fit["k_lam"] == pytest.approx(0.25, rel=1e-3)
+    assert fit["cov_log"].shape == (4, 4) and fit["k_deep_err"] >= 0
