@@ -97,7 +97,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         help=f"critical density [kg/m^3] (default packing x grain density = {rho_c:g})",
     )
     pl.add_argument("--json", action="store_true", help="print one JSON object (non-finite values: null)")
-    from .skill import HOLDOUTS
+    from .skill import FIT_ITERATIONS, HOLDOUTS, MODEL_FORMS
 
     dm = fsub.add_parser(
         "dem",
@@ -113,9 +113,28 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         help="fit only the train split of this hold-out (default none: every impact)",
     )
     dm.add_argument(
-        "--max-iterations", type=int, default=40, help="optimiser iterations per fit (default 40)"
+        "--max-iterations",
+        type=int,
+        default=FIT_ITERATIONS,
+        help=f"optimiser iterations per fit (default {FIT_ITERATIONS})",
     )
-    dm.add_argument("--out", type=Path, default=None, help="also write the table as CSV (with .units.json)")
+    dm.add_argument(
+        "--forms",
+        nargs="+",
+        choices=list(MODEL_FORMS),
+        default=None,
+        metavar="MODEL",
+        help=f"held-out skill of these models ({', '.join(MODEL_FORMS)}): each fitted on the train split of "
+        "--holdout (default none: every hold-out) and scored with the paper's coefficients on both splits; "
+        "--out is then the folder of drft_skill.csv, drft_skill_fits.csv and drft_prob.csv "
+        "(drft reproduce's tables, which score fit alone)",
+    )
+    dm.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="also write the table as CSV (with .units.json); with --forms the folder of the skill tables",
+    )
 
 
 def _scaling(args) -> int:
@@ -189,6 +208,8 @@ def _fit_dem(args) -> int:
         import drft
 
         raise drft.ParameterError("--max-iterations", args.max_iterations, "an integer >= 1")
+    if args.forms is not None:
+        return _fit_dem_forms(args)
     out = check_output_path(args.out, parameter="--out") if args.out is not None else None
     table = fit_dem(
         dem.load_reference(dem.DATA_DIR),
@@ -208,6 +229,42 @@ def _fit_dem(args) -> int:
     if out is not None:
         write_csv(out, table, FIT_UNITS)
     return 0 if table["converged"].all() else 1
+
+
+def _fit_dem_forms(args) -> int:
+    """`drft fit dem --forms ...`: the held-out skill table of the models (`skill.skill_table`)."""
+    import math
+
+    import dem_reference as dem
+    import drft
+
+    from ._io import check_output_path
+    from .skill import HOLDOUTS, skill_table, write_skill
+
+    if args.out is None:
+        raise drft.ParameterError("--out", None, "a folder for the skill tables with --forms")
+    out = check_output_path(args.out, parameter="--out", directory=True)
+    holdouts = HOLDOUTS if args.holdout == "none" else (args.holdout,)
+    skill, fits, prob = skill_table(
+        dem.load_reference(dem.DATA_DIR),
+        holdouts=holdouts,
+        models=tuple(dict.fromkeys(args.forms)),
+        max_iterations=args.max_iterations,
+        log=lambda s: print(s, flush=True),
+    )
+    for _, r in skill[skill["split"] == "held-out"].iterrows():
+        bo = "inf" if math.isinf(r["bond_dem"]) else f"{r['bond_dem']:.3g}"
+        print(
+            f"{r['holdout']} held-out {r['model']} Bo {bo}: agreement {r['outcome_agreement']:.2f} "
+            f"(ceiling {r['ceiling']:.2f}), rms {r['rms_a']:.2f} a, {r['n_impacts']} impacts"
+        )
+    for _, r in fits[~fits["converged"].astype(bool)].iterrows():
+        print(
+            f"{r['holdout']} {r['model']} Bo {r['bond_dem']:.3g}: not converged in {r['iterations']} iterations"
+        )
+    for path in write_skill(skill, fits, prob, out):
+        print(f"wrote {path}")
+    return 0 if fits["converged"].astype(bool).all() else 1
 
 
 def _fit(args) -> int:

@@ -41,6 +41,7 @@ __all__ = [
     "FIT_UNITS",
     "HOLDOUTS",
     "SKILL_WINDOW",
+    "FIT_ITERATIONS",
     "skill_members",
     "holdout_mask",
     "paper_coefficients",
@@ -66,6 +67,10 @@ SKILL_WINDOW = 2.0
 BAND_Z = 1.959963984540054
 
 HOLDOUTS = ("locations", "cells", "moon-from-earth")
+
+#: Levenberg-Marquardt iterations of each fit: the paper's groups converge in about 35 on
+#: the bundle, the deep-drag form's four in about 45 (its k_lam and q trade along a ridge).
+FIT_ITERATIONS = 80
 
 #: The arms whose impacts are skill targets: the main series' Earth member and the paper's
 #: Moon (A4: the paper's E, damping and gravity protocol), at both of its Bond numbers.
@@ -334,7 +339,7 @@ def fit_models(
     t_split: dict[float, float],
     pad: dict[float, tuple[int, int]] | None = None,
     horizon: float = cal.FIT_HORIZON,
-    max_iterations: int = 40,
+    max_iterations: int = FIT_ITERATIONS,
     tol: float = 1e-5,
     log: Callable[[str], None] = print,
     model: str = "fit",
@@ -435,7 +440,7 @@ def fit_dem(
     ref: dict,
     *,
     holdout: str | None = None,
-    max_iterations: int = 40,
+    max_iterations: int = FIT_ITERATIONS,
     log: Callable[[str], None] = print,
 ) -> pd.DataFrame:
     """DRFT calibrated on the bundled DEM ensembles (`skill_members`), one row per DEM Bond
@@ -465,7 +470,7 @@ def skill_table(
     *,
     holdouts: Sequence[str] = HOLDOUTS,
     members: pd.DataFrame | None = None,
-    max_iterations: int = 40,
+    max_iterations: int = FIT_ITERATIONS,
     n_draws: int = 32,
     models: Sequence[str] = ("fit",),
     log: Callable[[str], None] = print,

@@ -503,3 +503,61 @@ def test_fit_dem_reports_an_unconverged_fit_without_numbers(capsys, monkeypatch)
     assert main(["fit", "dem"]) == 1
     out = capsys.readouterr().out
     assert "not converged in 40 iterations (no result)" in out and "k_alpha" not in out
+
+
+def test_fit_dem_forms_refuses_a_missing_folder_and_unknown_models_before_fitting(
+    tmp_path, capsys, monkeypatch
+):
+    import analysis.skill
+
+    def boom(*a, **k):
+        raise AssertionError("fitted before refusing the input")
+
+    monkeypatch.setattr(analysis.skill, "skill_table", boom)
+    refused(["fit", "dem", "--forms", "deep-drag"], capsys, "--out = None is invalid; accepted: a folder")
+    refused(["fit", "dem", "--forms", "rate", "--out", tmp_path], capsys, "--forms")
+    (tmp_path / "file").write_text("x\n")
+    refused(["fit", "dem", "--forms", "fit", "--out", tmp_path / "file"], capsys, "--out")
+
+
+def test_fit_dem_forms_writes_the_skill_tables_of_the_named_models(tmp_path, capsys, monkeypatch):
+    import analysis.skill
+    import dem_reference
+
+    calls = {}
+
+    def table(ref, **kw):
+        calls.update(kw)
+        sk = pd.DataFrame(
+            [
+                dict.fromkeys(analysis.skill.SKILL_COLUMNS, 0.5)
+                | {"holdout": "cells", "split": s, "model": m, "bond_dem": math.inf, "n_impacts": 7}
+                for s in ("train", "held-out")
+                for m in ("paper", "deep-drag")
+            ],
+            columns=analysis.skill.SKILL_COLUMNS,
+        )
+        fit = dict.fromkeys(analysis.skill.FIT_COLUMNS, float("nan")) | {
+            "holdout": "cells",
+            "model": "deep-drag",
+            "bond_dem": math.inf,
+            "converged": False,
+            "iterations": 80,
+        }
+        prob = pd.DataFrame(columns=analysis.skill.PROB_COLUMNS)
+        return sk, pd.DataFrame([fit], columns=analysis.skill.FIT_COLUMNS), prob
+
+    monkeypatch.setattr(dem_reference, "load_reference", lambda *a, **k: {})
+    monkeypatch.setattr(analysis.skill, "skill_table", table)
+    out = tmp_path / "forms"
+    code = main(
+        ["fit", "dem", "--forms", "deep-drag", "fit", "deep-drag", "--holdout", "cells", "--out", str(out)]
+    )
+    assert code == 1  # one fit did not converge: said so, and the exit says so
+    assert calls["models"] == ("deep-drag", "fit") and calls["holdouts"] == ("cells",)
+    text = capsys.readouterr().out
+    assert "cells held-out deep-drag Bo inf: agreement 0.50 (ceiling 0.50), rms 0.50 a, 7 impacts" in text
+    assert "cells deep-drag Bo inf: not converged in 80 iterations" in text
+    for name in ("drft_skill.csv", "drft_skill_fits.csv", "drft_prob.csv"):
+        assert (out / name).is_file() and (out / f"{name}.units.json").is_file()
+    assert list(pd.read_csv(out / "drft_skill.csv")["model"]) == ["paper", "deep-drag"] * 2
