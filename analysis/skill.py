@@ -732,6 +732,12 @@ def skill_section(study, out: Path, fmt: str = "png") -> list[str]:
         "",
         "Held out at Bo = inf: " + "; ".join(lines) + "." if lines else "",
         "",
+        "Models scored: "
+        + ", ".join(sorted(set(skill["model"]), key=list(("paper", *MODEL_FORMS)).index))
+        + ". The model forms' own held-out skill (one row per form, split and hold-out, the ceiling "
+        "beside it) is `drft fit dem --forms " + " ".join(MODEL_FORMS) + " --out DIR`, which writes "
+        "these three tables for every form: each form is one more fit per hold-out, so this run keeps `fit`.",
+        "",
         "The fits (`drft_skill_fits.csv`; each names its ensembles, standard errors from the Jacobian "
         "covariance"
         + (f"; {len(bad)} fits did not converge and are not reported" if len(bad) else "")

@@ -178,3 +178,32 @@ def test_probabilities_of_one_draw_are_the_deterministic_outcome_and_brier_score
         np.testing.assert_array_equal(p, [float(o == q) for q in skill.PROB_OUTCOMES])
         assert f.sum() == pytest.approx(1.0) and r["n_dem"] == 6
         assert r["brier"] == pytest.approx(float(np.sum((p - f) ** 2)), rel=1e-12)
+
+
+def test_every_form_has_a_fit_column_with_its_error_and_a_start_above_zero():
+    # The forms' groups are fitted in log form: each start must be > 0, and each group
+    # must have its columns in drft_skill_fits.csv.
+    for name, form in skill.MODEL_FORMS.items():
+        for group, start in form.items():
+            assert group in drft.FORM_GROUPS and start > 0, name
+            assert {group, f"{group}_err"} <= set(skill.FIT_COLUMNS)
+    assert set(drft.FORM_GROUPS) == {g for f in skill.MODEL_FORMS.values() for g in f}
+
+
+def test_skill_section_names_its_models_and_the_forms_command(tmp_path):
+    rows = [
+        dict.fromkeys(skill.SKILL_COLUMNS, 0.5)
+        | {"holdout": "cells", "split": "held-out", "model": m, "bond_dem": math.inf, "reproducibility": "x"}
+        for m in ("fit", "paper")
+    ]
+    fits = pd.DataFrame(columns=skill.FIT_COLUMNS)
+    prob = pd.DataFrame(columns=skill.PROB_COLUMNS)
+
+    class Study:
+        skill = (pd.DataFrame(rows, columns=skill.SKILL_COLUMNS), fits, prob)
+
+    text = "\n".join(skill.skill_section(Study(), tmp_path))
+    assert "Models scored: paper, fit." in text
+    assert "`drft fit dem --forms fit pull-off surface-rise deep-drag --out DIR`" in text
+    assert "cells fit: agreement 0.50 (ceiling 0.50), rms 0.50 a" in text
+    assert (tmp_path / "drft_skill.csv").is_file()
