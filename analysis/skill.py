@@ -94,7 +94,8 @@ SKILL_UNITS = {
     "holdout": "- (what is held out: locations, cells, moon-from-earth)",
     "split": "- (train: impacts the fit saw; held-out: the rest)",
     "model": "- (paper: the paper's default coefficients; fit: calibrated on the train split; "
-    "pull-off, surface-rise, deep-drag: the model forms, calibrated alike)",
+    "pull-off, surface-rise, deep-drag: the model forms, calibrated alike; deep-drag-static: deep-drag "
+    "with the paper's k_alpha)",
     "bond_dem": "- (DEM Bond number rho g a^2 / gamma_s; inf when cohesionless)",
     "n_impacts": "- (DEM impacts scored)",
     "outcome_agreement": "- (fraction of impacts whose DEM outcome DRFT gives)",
@@ -353,7 +354,7 @@ def fit_models(
     (`model`, a key of `MODEL_FORMS`) adds its group where it acts: the pull-off stress
     k_pull beside k_coh at a finite Bo (it is 0 in a cohesionless bed); the surface rise
     k_rise or the drag's depth growth k_deep beside k_alpha and k_lam at Bo = inf (then
-    kept at the finite Bo).
+    kept at the finite Bo); `MODEL_HELD` names paper groups a model keeps at the paper's value.
 
     `pad`: per Bond number, the (ensembles, members) the targets are padded to
     (`calibration.pad_targets`: fits of one size share one compilation). `base`: a
@@ -382,7 +383,7 @@ def fit_models(
             # No cohesion, so no pull-off: k_pull is held at 0 here.
             forms = {n: (0.0 if n == "k_pull" else v) for n, v in form.items()}
             k0 = drft.Coefficients(p.k_alpha, p.k_lam, p.k_coh, **forms)
-            fixed = ("k_coh", *(n for n in forms if n == "k_pull"))
+            fixed = ("k_coh", *(n for n in forms if n == "k_pull"), *MODEL_HELD.get(model, ()))
         else:
             if base is None or not base["converged"]:
                 log(f"  Bo {bo:.3g}: no converged cohesionless fit to start from; not fitted")
@@ -417,7 +418,15 @@ MODEL_FORMS = {
     "pull-off": {"k_pull": 1.0},
     "surface-rise": {"k_rise": 0.5},
     "deep-drag": {"k_deep": 0.5},
+    "deep-drag-static": {"k_deep": 0.5},
 }
+
+#: Paper groups a model holds at the paper's value. `deep-drag-static`: the quasi-static
+#: stiffness k_alpha, the bearing of a disc at rest, which the plate-drag data fix
+#: independently of impacts; fitted freely beside q (the bundle's locations train split) it
+#: falls 150-fold, the fits' 3 sqrt(a/g) never seeing the disc at rest, which then comes to
+#: rest buried, 2 a deeper than the paper's.
+MODEL_HELD = {"deep-drag-static": ("k_alpha",)}
 
 #: The form groups that act only in a cohesive bed (their model reuses `fit`'s Bo = inf fit).
 _COHESIVE_GROUPS = ("k_pull",)

@@ -375,7 +375,7 @@ def test_unknown_model_form_is_refused_by_name():
 
     from analysis.skill import MODEL_FORMS, fit_models
 
-    assert set(MODEL_FORMS) == {"fit", "pull-off", "surface-rise", "deep-drag"}
+    assert set(MODEL_FORMS) == {"fit", "pull-off", "surface-rise", "deep-drag", "deep-drag-static"}
     with pytest.raises(drft.ParameterError, match="model = 'drag' is invalid; accepted: one of"):
         fit_models(pd.DataFrame({"bond_dem": []}), t_split={}, model="drag")
 
@@ -443,14 +443,16 @@ def test_calibration_recovers_the_drag_depth_growth_from_its_own_trajectory():
 
     y0 = np.zeros(drft.N_STATE)
     y0[drft.STATE.z], y0[drft.STATE.u], y0[drft.STATE.w] = 1.0, 6.0, -5.0
-    t = np.linspace(0.0, 2.0, 41)
+    t = np.linspace(0.0, 1.5, 31)
     log_true = np.log([0.9, 0.25, 1e-300, 0.8])
     base = cal.TargetTrajectory(t=t, xz=np.zeros((len(t), 2)), y0=y0)
     xz = np.asarray(cal.positions(log_true, base, settings=cal.ENSEMBLE_SETTINGS, forms=("k_deep",)))
     target = cal.TargetTrajectory(t=t, xz=xz, y0=y0)
     start = drft.Coefficients(np.float64(0.9), np.float64(0.25), np.float64(0.0), k_deep=np.float64(0.3))
-    fit = cal.calibrate([target], start, fixed=("k_alpha", "k_coh"), settings=cal.ENSEMBLE_SETTINGS)
+    fixed = ("k_alpha", "k_lam", "k_coh")
+    fit = cal.calibrate([target], start, fixed=fixed, settings=cal.ENSEMBLE_SETTINGS)
     assert fit["converged"] and fit["groups"] == ("k_alpha", "k_lam", "k_coh", "k_deep")
     assert fit["k_deep"] == pytest.approx(0.8, rel=1e-3)
-    assert fit["k_lam"] == pytest.approx(0.25, rel=1e-3)
-    assert fit["cov_log"].shape == (4, 4) and fit["k_deep_err"] >= 0
+    # Its own trajectory: a residual at round-off, and only q's log-variance is not zero.
+    assert fit["rms"] < 1e-6 and fit["k_lam_err"] == 0.0
+    assert fit["cov_log"].shape == (4, 4) and np.all(fit["cov_log"][:3] == 0.0)

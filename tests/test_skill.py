@@ -204,6 +204,6 @@ def test_skill_section_names_its_models_and_the_forms_command(tmp_path):
 
     text = "\n".join(skill.skill_section(Study(), tmp_path))
     assert "Models scored: paper, fit." in text
-    assert "`drft fit dem --forms fit pull-off surface-rise deep-drag --out DIR`" in text
+    assert "`drft fit dem --forms fit pull-off surface-rise deep-drag deep-drag-static --out DIR`" in text
     assert "cells fit: agreement 0.50 (ceiling 0.50), rms 0.50 a" in text
     assert (tmp_path / "drft_skill.csv").is_file()
