@@ -269,11 +269,13 @@ def tractions(y, k: Coefficients, alpha_model: str | Callable, n_gauss: int, coh
       high (-0.5 a at Fr 3.7, +0.8 a at Fr 23.8), so no single lambda fits both ends; a
       drag rising faster than v^2 (a rate exponent) is not what granular impact data show
       (the inertial term is v^2 from low speeds, Katsuragi & Durian 2007, Nat. Phys. 3,
-      420), while the fast impacts are the deep ones, and fits of the force law
-      f(z) + h(z) v^2 to impact data find the inertial coefficient h growing with depth
-      (Clark & Behringer 2013, EPL 101, 64001; cited from memory, the text was not at
-      hand): the grains the disc must set moving are more confined, and more of them,
-      the deeper it is. The factor is 1 at the surface, so the first touch is the paper's.
+      420), while the fast impacts are the deep ones. Impact data show a depth-dependent
+      v^2 drag (Clark & Behringer 2013, EPL 101, 64001, arXiv:1210.6692), and constant-speed
+      intrusion a velocity dependence that crosses over to a depth dependence, the two not
+      additive (Roth, Han & Jaeger 2021, arXiv:1910.10358; Roth et al., arXiv:1910.03173: the
+      depth term follows the mass of flowing grains): the deeper the disc, the more grains
+      it sets moving. The factor is 1 at the surface, so the first touch is the paper's.
+      (Those papers' abstracts were read, not their text.)
 
     Arguments:
         cohesion_depth: depth over which the cohesive traction ramps up linearly from 0 to
