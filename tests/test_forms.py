@@ -97,35 +97,37 @@ def test_forms_are_refused_for_other_shapes():
             drft.coefficients(drft.Ellipse(a=0.01, b=0.005), drft.Medium(**{name: 0.5}), 9.81)
 
 
-@pytest.mark.parametrize("z", [0.3, -0.2, 0.9])
-def test_deep_drag_of_a_sinking_disc_is_the_depth_weighted_inertial_integral(z):
+def test_deep_drag_of_a_sinking_disc_is_the_depth_weighted_inertial_integral():
     # Straight down at speed |w|, no spin: the wetted leading arc is the submerged arc
-    # (sin s < -z) within the lower half, the element's inertial pressure k_lam (w sin s)^2 grows by q depth,
-    # depth = -(z + sin s), along -n: the extra force is
+    # (sin s < -z) within the lower half, the element's inertial pressure k_lam (w sin s)^2
+    # grows by q depth, depth = -(z + sin s), along -n: the extra force is
     # dFz = -int dp sin(s) ds = k_lam q w^2 int sin(s)^3 (z + sin s) ds, by adaptive
     # quadrature (scipy) here.
     from scipy.integrate import quad
 
-    w, q = -1.7, 0.6
-    y = np.zeros((1, drft.N_STATE))
-    y[0, drft.STATE.z], y[0, drft.STATE.w] = z, w
-    fx, fz, torque, power, wet = (_forces(y, _k(k_deep=np.float64(q))) - _forces(y, _k()))[0]
-    half = min(math.acos(z), math.pi / 2)  # the leading half-circle is the lower half
-    lo, hi = -math.pi / 2 - half, -math.pi / 2 + half
-    ref, _ = quad(lambda s: math.sin(s) ** 3 * (z + math.sin(s)), lo, hi, epsabs=1e-14, epsrel=1e-13)
-    dfz = 0.3 * q * w * w * ref
-    assert dfz > 0  # it resists the sinking
-    # The solver integrates the arc by the 8-node Gauss-Legendre rule (~1e-6 of the exact
-    # integral here): to round-off the rule's own value, to its error the exact one.
+    w, q, zs = -1.7, 0.6, (0.3, -0.2, 0.9)
+    # The rows of `_states()` (one compiled shape with the other tests), the first three replaced.
+    y = _states()
+    y[: len(zs)] = 0.0
+    y[: len(zs), drft.STATE.z], y[: len(zs), drft.STATE.w] = zs, w
+    diff = _forces(y, _k(k_deep=np.float64(q))) - _forces(y, _k())
     x, wts = np.polynomial.legendre.leggauss(8)
-    s = lo + 0.5 * (x + 1.0) * (hi - lo)
-    rule = 0.3 * q * w * w * 0.5 * (hi - lo) * np.sum(wts * np.sin(s) ** 3 * (z + np.sin(s)))
-    assert fz == pytest.approx(rule, rel=1e-12)
-    assert fz == pytest.approx(dfz, rel=3e-6)
-    assert fx == pytest.approx(0.0, abs=1e-13)
-    assert torque == pytest.approx(0.0, abs=1e-13)  # normal tractions: no torque
-    assert power == pytest.approx(fz * w, rel=1e-12)  # power = force . velocity (no spin)
-    assert wet == 0.0  # the wetted arc does not depend on the drag
+    for z, (fx, fz, torque, power, wet) in zip(zs, diff, strict=False):
+        half = min(math.acos(z), math.pi / 2)  # the leading half-circle is the lower half
+        lo, hi = -math.pi / 2 - half, -math.pi / 2 + half
+        ref, _ = quad(lambda s, z=z: math.sin(s) ** 3 * (z + math.sin(s)), lo, hi, epsabs=1e-14, epsrel=1e-13)
+        dfz = 0.3 * q * w * w * ref
+        assert dfz > 0  # it resists the sinking
+        # The solver integrates the arc by the 8-node Gauss-Legendre rule (~1e-6 of the exact
+        # integral here): to round-off the rule's own value, to its error the exact one.
+        s = lo + 0.5 * (x + 1.0) * (hi - lo)
+        rule = 0.3 * q * w * w * 0.5 * (hi - lo) * np.sum(wts * np.sin(s) ** 3 * (z + np.sin(s)))
+        assert fz == pytest.approx(rule, rel=1e-12)
+        assert fz == pytest.approx(dfz, rel=3e-6)
+        assert fx == pytest.approx(0.0, abs=1e-13)
+        assert torque == pytest.approx(0.0, abs=1e-13)  # normal tractions: no torque
+        assert power == pytest.approx(fz * w, rel=1e-12)  # power = force . velocity (no spin)
+        assert wet == 0.0  # the wetted arc does not depend on the drag
 
 
 def test_deep_drag_only_takes_energy_and_is_nothing_at_the_surface():
