@@ -41,6 +41,7 @@ __all__ = [
     "FIT_UNITS",
     "HOLDOUTS",
     "SKILL_WINDOW",
+    "FIT_ITERATIONS",
     "skill_members",
     "holdout_mask",
     "paper_coefficients",
@@ -67,6 +68,10 @@ BAND_Z = 1.959963984540054
 
 HOLDOUTS = ("locations", "cells", "moon-from-earth")
 
+#: Levenberg-Marquardt iterations of each fit: the paper's groups converge in about 35 on
+#: the bundle, the deep-drag form's four in about 45 (its k_lam and q trade along a ridge).
+FIT_ITERATIONS = 80
+
 #: The arms whose impacts are skill targets: the main series' Earth member and the paper's
 #: Moon (A4: the paper's E, damping and gravity protocol), at both of its Bond numbers.
 SKILL_ARMS = ("earth", "A4")
@@ -89,7 +94,8 @@ SKILL_UNITS = {
     "holdout": "- (what is held out: locations, cells, moon-from-earth)",
     "split": "- (train: impacts the fit saw; held-out: the rest)",
     "model": "- (paper: the paper's default coefficients; fit: calibrated on the train split; "
-    "pull-off, surface-rise: the model forms, calibrated alike)",
+    "pull-off, surface-rise, deep-drag: the model forms, calibrated alike; deep-drag-static: deep-drag "
+    "with the paper's k_alpha)",
     "bond_dem": "- (DEM Bond number rho g a^2 / gamma_s; inf when cohesionless)",
     "n_impacts": "- (DEM impacts scored)",
     "outcome_agreement": "- (fraction of impacts whose DEM outcome DRFT gives)",
@@ -116,6 +122,8 @@ FIT_COLUMNS = [
     "k_pull_err",
     "k_rise",
     "k_rise_err",
+    "k_deep",
+    "k_deep_err",
     "rms",
     "n_ensembles",
     "n_impacts",
@@ -138,6 +146,8 @@ FIT_UNITS = {
     "k_pull_err": "- (standard error, Jacobian covariance; 0 when held fixed)",
     "k_rise": "- (chi, free-surface rise per depth and |v|^2 / (2 g a); model surface-rise, NaN for the others)",
     "k_rise_err": "- (standard error, Jacobian covariance; 0 when held fixed)",
+    "k_deep": "- (q, growth of the inertial drag per depth / a; model deep-drag, NaN for the others)",
+    "k_deep_err": "- (standard error, Jacobian covariance; 0 when held fixed)",
     "rms": "a (objective's rms residual per coordinate)",
     "n_ensembles": "- (cells fitted)",
     "n_impacts": "- (DEM impacts fitted)",
@@ -330,7 +340,7 @@ def fit_models(
     t_split: dict[float, float],
     pad: dict[float, tuple[int, int]] | None = None,
     horizon: float = cal.FIT_HORIZON,
-    max_iterations: int = 40,
+    max_iterations: int = FIT_ITERATIONS,
     tol: float = 1e-5,
     log: Callable[[str], None] = print,
     model: str = "fit",
@@ -342,8 +352,9 @@ def fit_models(
     with k_alpha and k_lam from the cohesionless fit (the grains' friction is the same;
     cohesion adds one group), starting from the paper's cohesion at that Bo. A model form
     (`model`, a key of `MODEL_FORMS`) adds its group where it acts: the pull-off stress
-    k_pull beside k_coh at a finite Bo (it is 0 in a cohesionless bed), the surface rise
-    k_rise beside k_alpha and k_lam at Bo = inf (then kept at the finite Bo).
+    k_pull beside k_coh at a finite Bo (it is 0 in a cohesionless bed); the surface rise
+    k_rise or the drag's depth growth k_deep beside k_alpha and k_lam at Bo = inf (then
+    kept at the finite Bo); `MODEL_HELD` names paper groups a model keeps at the paper's value.
 
     `pad`: per Bond number, the (ensembles, members) the targets are padded to
     (`calibration.pad_targets`: fits of one size share one compilation). `base`: a
@@ -372,7 +383,7 @@ def fit_models(
             # No cohesion, so no pull-off: k_pull is held at 0 here.
             forms = {n: (0.0 if n == "k_pull" else v) for n, v in form.items()}
             k0 = drft.Coefficients(p.k_alpha, p.k_lam, p.k_coh, **forms)
-            fixed = ("k_coh", *(n for n in forms if n == "k_pull"))
+            fixed = ("k_coh", *(n for n in forms if n == "k_pull"), *MODEL_HELD.get(model, ()))
         else:
             if base is None or not base["converged"]:
                 log(f"  Bo {bo:.3g}: no converged cohesionless fit to start from; not fitted")
@@ -400,8 +411,25 @@ def fit_models(
 
 #: The calibrated models of the skill table (`model` column): `fit`, the paper's three
 #: groups; each model form with the start of the group it adds (`drft.Medium.pull_off`:
-#: k_pull a multiple of the paper's k_coh; `drft.Medium.surface_rise`: chi).
-MODEL_FORMS = {"fit": {}, "pull-off": {"k_pull": 1.0}, "surface-rise": {"k_rise": 0.5}}
+#: k_pull a multiple of the paper's k_coh; `drft.Medium.surface_rise`: chi;
+#: `drft.Medium.drag_depth`: q, the drag doubled two radii down).
+MODEL_FORMS = {
+    "fit": {},
+    "pull-off": {"k_pull": 1.0},
+    "surface-rise": {"k_rise": 0.5},
+    "deep-drag": {"k_deep": 0.5},
+    "deep-drag-static": {"k_deep": 0.5},
+}
+
+#: Paper groups a model holds at the paper's value. `deep-drag-static`: the quasi-static
+#: stiffness k_alpha, the bearing of a disc at rest, which the plate-drag data fix
+#: independently of impacts; fitted freely beside q (the bundle's locations train split) it
+#: falls 150-fold, the fits' 3 sqrt(a/g) never seeing the disc at rest, which then comes to
+#: rest buried, 2 a deeper than the paper's.
+MODEL_HELD = {"deep-drag-static": ("k_alpha",)}
+
+#: The form groups that act only in a cohesive bed (their model reuses `fit`'s Bo = inf fit).
+_COHESIVE_GROUPS = ("k_pull",)
 
 
 def _fit_rows(hold: str, fits: list[dict]) -> list[dict]:
@@ -421,7 +449,7 @@ def fit_dem(
     ref: dict,
     *,
     holdout: str | None = None,
-    max_iterations: int = 40,
+    max_iterations: int = FIT_ITERATIONS,
     log: Callable[[str], None] = print,
 ) -> pd.DataFrame:
     """DRFT calibrated on the bundled DEM ensembles (`skill_members`), one row per DEM Bond
@@ -451,7 +479,7 @@ def skill_table(
     *,
     holdouts: Sequence[str] = HOLDOUTS,
     members: pd.DataFrame | None = None,
-    max_iterations: int = 40,
+    max_iterations: int = FIT_ITERATIONS,
     n_draws: int = 32,
     models: Sequence[str] = ("fit",),
     log: Callable[[str], None] = print,
@@ -494,7 +522,7 @@ def skill_table(
         fitted, fit_dicts, base = {}, {}, None
         for name in models:
             # A model form that only acts in cohesive beds reuses `fit`'s Bo = inf fit.
-            reuse = base if "k_rise" not in MODEL_FORMS.get(name, {}) else None
+            reuse = base if set(MODEL_FORMS.get(name, {})) <= set(_COHESIVE_GROUPS) else None
             if reuse is not None:
                 reuse = reuse | {"model": name}
             fits = fit_models(
@@ -712,6 +740,12 @@ def skill_section(study, out: Path, fmt: str = "png") -> list[str]:
         _md_table(skill),
         "",
         "Held out at Bo = inf: " + "; ".join(lines) + "." if lines else "",
+        "",
+        "Models scored: "
+        + ", ".join(sorted(set(skill["model"]), key=list(("paper", *MODEL_FORMS)).index))
+        + ". The model forms' own held-out skill (one row per form, split and hold-out, the ceiling "
+        "beside it) is `drft fit dem --forms " + " ".join(MODEL_FORMS) + " --out DIR`, which writes "
+        "these three tables for every form: each form is one more fit per hold-out, so this run keeps `fit`.",
         "",
         "The fits (`drft_skill_fits.csv`; each names its ensembles, standard errors from the Jacobian "
         "covariance"
