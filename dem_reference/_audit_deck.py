@@ -89,7 +89,9 @@ def _contacts_dump(name: str) -> str:
     )
 
 
-def _audit_before(g: float, every: int, stride: int, rigid: Rigid | None = None) -> list[str]:
+def _audit_before(
+    g: float, every: int, stride: int, rigid: Rigid | None = None, *, resume: bool = False
+) -> list[str]:
     """Deck lines before a closed run (an impact): what its audit reads.
 
     The grain-grain contact list and the total mechanical energy of everything that moves
@@ -97,32 +99,117 @@ def _audit_before(g: float, every: int, stride: int, rigid: Rigid | None = None)
     energy at every output step (`energy.txt`), and the largest grain-grain normal force
     every `stride` steps (its maximum bounds the overlaps, `hertz_overlap_bound`).
     `rigid`: the impactor is a rigid clump (its energy is the body's, `_energy_vars`).
+    `resume=True`: the lines of a run continued from a checkpoint (`read_restart`): the
+    same computes and outputs, the outputs appended to the files the run before wrote
+    (trimmed to the checkpoint's step by `_audit_trim`), no second record at release.
     """
     mech = _mech(rigid)
+    start = [
+        "run 0 post no",
+        _contacts_dump("contacts_start.txt"),
+        f'print "$({mech}:%.17g) $(count(all))" file energy_start.txt screen no',
+    ]
+    mode = "append" if resume else "file"
     return [
         *_PAIR_COMPUTES,
         *_energy_vars(g, rigid),
         *_GRAIN_FORCE,
-        "run 0 post no",
-        _contacts_dump("contacts_start.txt"),
-        f'print "$({mech}:%.17g) $(count(all))" file energy_start.txt screen no',
-        f"fix energy all ave/time {every} 1 {every} {mech} file energy.txt format ' %.17g'",
+        *([] if resume else start),
+        f"fix energy all ave/time {every} 1 {every} {mech} {mode} energy.txt format ' %.17g'",
         # Every pair within the cutoff with its distance and tangential force, at the same
         # steps: the elastic, cohesive and tangential-spring energy held in the contacts
         # (`contact_energy`), which the motion trades with the mechanical energy while the
         # disc loads the bed. Without the tangential spring, a cohesive Earth bed's total
         # jitters by 1-2 % of the disc's energy between samples (0.35 of it is stored there).
         f"dump pairs all local {every} pairs.dump c_pids[1] c_pids[2] c_pdist[1] c_pdist[2] c_pdist[3]",
-        "dump_modify pairs format float %.17g",
+        "dump_modify pairs format float %.17g" + (" append yes" if resume else ""),
         f"fix gfmaxv all vector {stride} v_gfmax",
     ]
 
 
-def _audit_after(rigid: Rigid | None = None) -> list[str]:
+def _force_max(prior: float | None) -> str:
+    """The deck's expression of the largest sampled grain-grain force of the whole run [N]:
+    the run's own samples and, in a run continued from a checkpoint, the largest force
+    before it (`prior`, read from `_CHECKPOINT_FORCE`)."""
+    own = "max(f_gfmaxv)"
+    return own if prior is None else f"ternary({own}>{D.fmt(prior)},{own},{D.fmt(prior)})"
+
+
+#: Written at each checkpoint step of a checkpointed impact: the step and the largest
+#: sampled grain-grain force so far (`_force_max`), which a run resumed there starts from.
+_CHECKPOINT_FORCE = "ck_force.txt"
+
+
+def _audit_checkpoint(checkpoint: int, prior: float | None = None) -> list[str]:
+    """Deck line of a checkpointed closed run: the largest grain force up to each
+    checkpoint step (`checkpoint` a multiple of the force stride, so the samples exist)."""
+    return [
+        f'fix ckforce all print {checkpoint} "$(step) $({_force_max(prior)}:%.17g)" '
+        f"append {_CHECKPOINT_FORCE} screen no"
+    ]
+
+
+def _audit_after(rigid: Rigid | None = None, prior: float | None = None) -> list[str]:
     return [
         _contacts_dump("contacts_end.txt"),
-        f'print "$({_mech(rigid)}:%.17g) $(max(f_gfmaxv):%.17g) $(count(all))" file audit_end.txt screen no',
+        f'print "$({_mech(rigid)}:%.17g) $({_force_max(prior)}:%.17g) $(count(all))" file audit_end.txt screen no',
     ]
+
+
+def _trim_table(path: Path, last: float) -> None:
+    """Keep a LAMMPS table (`fix print`, `fix ave/time`: a step first on every data row,
+    `#` comments) whole and in step order up to step `last`: its header, then the data rows
+    whose step is at most `last` and above every row before it (a run resumed at a step
+    writes that step again; the first sample is kept)."""
+    if not path.exists():
+        return
+    out, top = [], -1
+    for line in path.read_text().splitlines():
+        words = line.split()
+        if not words or words[0].startswith("#"):
+            if top < 0:
+                out.append(line)
+            continue
+        step = int(float(words[0]))
+        if top < step <= last:
+            out.append(line)
+            top = step
+    path.write_text("".join(f"{ln}\n" for ln in out))
+
+
+def _trim_dump(path: Path, last: float) -> None:
+    """`_trim_table` for a dump (blocks that open with `ITEM: TIMESTEP` and the step)."""
+    if not path.exists():
+        return
+    lines = path.read_text().splitlines()
+    heads = [i for i, ln in enumerate(lines) if ln.startswith("ITEM: TIMESTEP")] + [len(lines)]
+    out, top = [], -1
+    for i, j in zip(heads[:-1], heads[1:], strict=True):
+        step = int(lines[i + 1])
+        if top < step <= last:
+            out.extend(lines[i:j])
+            top = step
+    path.write_text("".join(f"{ln}\n" for ln in out))
+
+
+def _audit_trim(path: Path, last: float) -> None:
+    """The audit's per-output files of a closed run, trimmed to step `last` (`_trim_table`)."""
+    _trim_table(path / "energy.txt", last)
+    _trim_table(path / _CHECKPOINT_FORCE, last)
+    _trim_dump(path / "pairs.dump", last)
+
+
+def _checkpoint_force(path: Path, step: int) -> float:
+    """The largest grain force up to checkpoint `step` (`_audit_checkpoint`) [N].
+
+    Raises:
+        KeyError: no record at that step.
+    """
+    table = np.loadtxt(path / _CHECKPOINT_FORCE, ndmin=2, comments="#")
+    rows = table[table[:, 0].astype(int) == step]
+    if not len(rows):
+        raise KeyError(step)
+    return float(rows[-1, 1])
 
 
 def _driven_audit_before(stride: int) -> list[str]:

@@ -49,6 +49,10 @@ __all__ = [
 
 Progress = Callable[[str, int, int], None]
 
+#: `rerun(folder, error, attempt)`: the deck to run after failed run `attempt` (1, 2, ...)
+#: of a stage, or None to fail it (`_stage`).
+Rerun = Callable[[Path, DemError, int], "str | None"]
+
 _LOOKUP_ONLY = contextvars.ContextVar("drft_dem_lookup_only", default=False)
 
 
@@ -297,7 +301,15 @@ def _stage(
     finish: Callable[[Path], dict],
     root: Path | None,
     progress: Progress | None,
+    rerun: Rerun | None = None,
 ) -> Stage:
+    """Look the stage up in `root`, or build it: `build(folder)` writes its deck's inputs
+    and returns (the deck, its step count), LAMMPS runs it, `finish(folder)` reads the
+    results. `rerun(folder, error, attempt)`, when given, is asked after a failed run for
+    the next deck to run in the same folder (None: the stage fails with that error); the
+    failed attempt's deck, log and error output are kept in `attempt-<n>/`, and the record
+    says how many runs it took (`attempts`) and why the earlier ones stopped
+    (`attempt_errors`)."""
     root = Path(root) if root is not None else cache_root()
     deck_version = _DECK.get() or D.DECK_VERSION
     record = {**as_record(record), "deck_version": deck_version}
@@ -332,13 +344,36 @@ def _stage(
     label = f"{kind} {key[:6]}"
     ranks = current_ranks()
     t0 = time.time()
+    errors: list[str] = []
     try:
-        run_deck(
-            deck,
-            ranks=ranks,
-            progress=(lambda s: progress(label, s, total)) if progress else None,
-        )
+        while True:
+            try:
+                run_deck(
+                    deck,
+                    ranks=ranks,
+                    progress=(lambda s: progress(label, s, total)) if progress else None,
+                )
+                break
+            except DemError as exc:
+                if rerun is None:
+                    raise
+                errors.append(str(exc))
+                kept = tmp / f"attempt-{len(errors)}"
+                kept.mkdir()
+                for f in (deck, deck.with_suffix(".log"), deck.with_suffix(".stderr")):
+                    if f.exists():
+                        f.rename(kept / f.name)
+                deck_text = rerun(tmp, exc, len(errors))
+                if deck_text is None:
+                    # The failed folder shows the last error where `_failed_reason` reads it.
+                    for f in list(kept.iterdir()):
+                        f.rename(tmp / f.name)
+                    kept.rmdir()
+                    raise
+                deck.write_text(deck_text)
         results = finish(tmp)
+        if rerun is not None:
+            results = {**results, "attempts": len(errors) + 1, "attempt_errors": errors}
         info = {
             **record,
             "kind": kind,

@@ -11,16 +11,28 @@ outputs) is the disc's.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from . import _decks as D
-from ._audit_deck import Rigid, _audit_after, _audit_before, _audit_read, _audit_stride, _contact_pairs
+from ._audit_deck import (
+    Rigid,
+    _audit_after,
+    _audit_before,
+    _audit_checkpoint,
+    _audit_read,
+    _audit_stride,
+    _audit_trim,
+    _checkpoint_force,
+    _contact_pairs,
+    _trim_table,
+)
 from ._beds import _bed_grains, _bed_record, _from_restart, local_surface
-from ._cache import Progress, Stage, _stage
-from ._engine import DemError
+from ._cache import Progress, Stage, _stage, current_ranks
+from ._engine import DemError, run_deck
 from ._params import (
     BedSpec,
     ImpactSpec,
@@ -160,45 +172,114 @@ def run_impact(
     rigid = None if shape is None else Rigid("pad", "rig", mass)
     members = 1 if shape is None else len(shape.members(a))
 
-    def build(path: Path) -> tuple[str, int]:
-        if shape is not None:
-            (path / "pad.rigid").write_text(_pad_infile(shape, bed, a, x0, y0, u0, w0))
-        deck = "\n".join(
+    def deck(checkpoint: int | None = None, resume: _Resume | None = None) -> str:
+        """The impact's deck. `checkpoint`: write a restart every that many steps
+        (`restart K ck.a ck.b`) and the audit's largest force at those steps. `resume`: the
+        run continued from a checkpoint to the same end step, its outputs appended."""
+        if resume is None:
+            head = _from_restart(
+                parent,
+                bed,
+                numerics,
+                gamma_s,
+                multi=True,
+                impactor_cohesion=spec.impactor_cohesion,
+                keep_history=keep_history,
+            )
+        else:
+            # Everything a restart does not keep (neighbour and communication settings,
+            # the contact law, fixes, computes, variables) is set again as in the first run;
+            # the floor's contact history comes back with its fix's id.
+            head = "\n".join(
+                [
+                    D.header(current_ranks()),
+                    f"read_restart {resume.file}",
+                    D.interactions(
+                        bed, numerics, gamma_s, multi=True, impactor_cohesion=spec.impactor_cohesion
+                    ),
+                ]
+            )
+        again = resume is not None
+        mode = "append" if again else "file"
+        return "\n".join(
             [
-                "# drft DEM stage: impact" + ("" if shape is None else " (rigid pad)"),
-                _from_restart(
-                    parent,
-                    bed,
-                    numerics,
-                    gamma_s,
-                    multi=True,
-                    impactor_cohesion=spec.impactor_cohesion,
-                    keep_history=keep_history,
-                ),
+                "# drft DEM stage: impact"
+                + ("" if shape is None else " (rigid pad)")
+                + ("" if resume is None else f", resumed at step {resume.step} from {resume.file}"),
+                head,
                 *(
-                    _disc_lines(bed, a, x0, y0, u0, w0, n_disc, g, dt, surface)
+                    _disc_lines(bed, a, x0, y0, u0, w0, n_disc, g, dt, surface, resume=again)
                     if shape is None
                     else _pad_lines(shape, bed, a, x0, y0, u0, w0, n_disc, g, dt, surface)
                 ),
-                f"fix avg all ave/time 1 {every} {every} v_nc v_fxd v_fyd v_om file avg.txt",
+                f"fix avg all ave/time 1 {every} {every} v_nc v_fxd v_fyd v_om {mode} avg.txt",
                 f'fix snap all print {every} "$(step) $(time:%.9e) ${{xu}} ${{yd}} ${{ud}} ${{wd}} ${{om}}" '
-                "file snap.txt screen no",
+                f"{mode} snap.txt screen no",
                 "variable spd equal sqrt(v_ud^2+v_wd^2)",
                 f"variable stop equal (step>{min_steps})*((v_spd<{D.fmt(spec.rest_speed * math.sqrt(g * a))})"
                 f"+(v_yd>{D.fmt(escape)})*(v_wd>0))",
                 f"fix halt all halt {every} v_stop > 0.5 error continue message no",
-                *_audit_before(g, every, _audit_stride(numerics), rigid),
+                *_audit_before(g, every, _audit_stride(numerics), rigid, resume=again),
                 *(_diagnostics_before(g, n_disc, rigid) if diagnostics else []),
                 *(_pad_rigidity_before(n_disc, members, every) if shape is not None else []),
+                *(
+                    []
+                    if checkpoint is None
+                    else [
+                        f"restart {checkpoint} {_CHECKPOINTS[0]} {_CHECKPOINTS[1]}",
+                        *_audit_checkpoint(checkpoint, None if resume is None else resume.force),
+                    ]
+                ),
                 D.thermo(every * 10),
-                f"run {total}",
-                *_audit_after(rigid),
+                f"run {total}" + (" upto" if again else ""),
+                *_audit_after(rigid, None if resume is None else resume.force),
                 *(_diagnostics_after(rigid) if diagnostics else []),
             ]
         )
-        return deck, total
+
+    def build(path: Path) -> tuple[str, int]:
+        if shape is not None:
+            (path / "pad.rigid").write_text(_pad_infile(shape, bed, a, x0, y0, u0, w0))
+        return deck(), total
+
+    # A checkpoint every few outputs, on a step where the audit has a force sample.
+    checkpoint = math.lcm(CHECKPOINT_OUTPUTS * every, _audit_stride(numerics))
+    resumed_at: list[int] = []
+
+    def rerun(path: Path, error: DemError, attempt: int) -> str | None:
+        if not _resumable(error):
+            return None
+        if attempt == 1:
+            # Run again from the release with checkpoints: writing them reneighbours on
+            # their steps, a perturbation at the level of rounding (measured: enough to
+            # pass the step a Bennu run crashed at).
+            for f in path.iterdir():
+                if f.is_file():
+                    f.unlink()
+            build(path)
+            return deck(checkpoint)
+        # The disc's deck only: a pad's rigid body (centre, spin) is not set up from a
+        # restart here, and diagnostics keep per-step maxima a resume would not see.
+        if shape is not None or diagnostics or len(resumed_at) >= MAX_RESUMES:
+            return None
+        start = _newest_checkpoint(path, set(resumed_at))
+        if start is None:
+            return None
+        step, file = start
+        _trim_table(path / "snap.txt", step)
+        _trim_table(path / "avg.txt", step)
+        _audit_trim(path, step)
+        resumed_at.append(step)
+        return deck(checkpoint, _Resume(file, step, _checkpoint_force(path, step)))
 
     def finish(path: Path) -> dict:
+        if resumed_at:
+            # The steps the resumed run wrote again (its checkpoint's) appear once.
+            _trim_table(path / "snap.txt", math.inf)
+            _trim_table(path / "avg.txt", math.inf)
+            _audit_trim(path, math.inf)
+        for name in _CHECKPOINTS:
+            (path / name).unlink(missing_ok=True)
         extra = _diagnostics_read(path, grains) if diagnostics else {}
         radius = a if shape is None else shape.member_radius(a)
         audit = _audit_read(path, grains, bed, gamma_s, 0.5 * mass * (u0**2 + w0**2), radius, members)
@@ -239,6 +320,8 @@ def run_impact(
             "bed_ke_ratio": parent.info["ke_per_grain"] / (bed.disc_mass(bed.r_mean) * g * bed.r_mean),
             **extra,
             "audit": audit,
+            # Steps of the checkpoints the run was resumed from after a crash (`rerun`).
+            "resumed_at": list(resumed_at),
         }
 
     record = {
@@ -256,11 +339,63 @@ def run_impact(
         record["shape"] = shape
     if diagnostics:
         record["diagnostics"] = DIAGNOSTICS_VERSION
-    return _stage("impact", record, build, finish, root, progress)
+    return _stage("impact", record, build, finish, root, progress, rerun=rerun)
 
 
 #: Version of the impact diagnostics (in the key of impacts that record them).
 DIAGNOSTICS_VERSION = 1
+
+#: The crash an impact is rerun after: a NaN position, as LAMMPS's Mindlin law makes of a
+#: new contact whose overlap rounds to 0.0 (it divides by the contact's stiffness 8 G_eff a,
+#: zero there). A rounding event: a run perturbed at the level of rounding passes it.
+RESUMABLE_ERROR = "Non-numeric atom coords"
+
+#: The most times a crashed impact is resumed from a checkpoint (after one rerun with
+#: checkpoints from the release); a further crash fails the stage with its error.
+MAX_RESUMES = 3
+
+#: Output intervals between checkpoints of a rerun impact.
+CHECKPOINT_OUTPUTS = 10
+
+#: The checkpoint files a rerun impact alternates between (`restart N a b`).
+_CHECKPOINTS = ("ck.a", "ck.b")
+
+
+def _resumable(error: DemError) -> bool:
+    return RESUMABLE_ERROR in str(error)
+
+
+@dataclass(frozen=True)
+class _Resume:
+    """Where a resumed impact starts: its checkpoint `file` (in the stage folder), the
+    `step` it holds, and the largest grain force sampled before it [N]."""
+
+    file: str
+    step: int
+    force: float
+
+
+def _newest_checkpoint(path: Path, used: set[int]) -> tuple[int, str] | None:
+    """The newest checkpoint in `path` that LAMMPS reads whole and that no resume started
+    from (a run on one rank is deterministic: resuming at the same step crashes again),
+    as (its step, its file name); None if there is none."""
+    found = []
+    for name in _CHECKPOINTS:
+        if not (path / name).is_file():
+            continue
+        probe = path / f"probe-{name}.lammps"
+        probe.write_text(f'read_restart {name}\nprint "$(step)" file probe-{name}.step screen no\n')
+        try:
+            run_deck(probe)
+            step = int((path / f"probe-{name}.step").read_text().split()[0])
+        except (DemError, OSError, ValueError, IndexError):
+            continue
+        finally:
+            for f in path.glob(f"probe-{name}.*"):
+                f.unlink()
+        if step not in used:
+            found.append((step, name))
+    return max(found, default=None)
 
 
 def _disc_lines(
@@ -274,18 +409,25 @@ def _disc_lines(
     g: float,
     dt: float,
     surface: float,
+    *,
+    resume: bool = False,
 ) -> list[str]:
     """The disc and its outputs: the variables `xu`, `yd`, `ud`, `wd`, `om`, `nc`, `fxd`,
-    `fyd` that the impact's output and stop rule read."""
+    `fyd` that the impact's output and stop rule read. `resume=True`: the lines of a run
+    continued from a checkpoint, whose disc (size, mass, motion, groups) the restart holds."""
+    create = [f"create_atoms 2 single {D.fmt(x0)} {D.fmt(y0)} 0 units box"]
+    shape = [
+        f"set group disc diameter {D.fmt(2 * a)}",
+        f"set group disc density/disc {D.fmt(bed.areal_density)}",
+        f"velocity disc set {D.fmt(u0)} {D.fmt(w0)} 0 units box",
+    ]
     return [
-        f"create_atoms 2 single {D.fmt(x0)} {D.fmt(y0)} 0 units box",
+        *([] if resume else create),
         "group disc type 2",
         # Division by zero (a LAMMPS error) if create_atoms skipped the point.
         "variable ndisc equal 1/(count(disc)==1)",
         'print "impactor count check ${ndisc}"',
-        f"set group disc diameter {D.fmt(2 * a)}",
-        f"set group disc density/disc {D.fmt(bed.areal_density)}",
-        f"velocity disc set {D.fmt(u0)} {D.fmt(w0)} 0 units box",
+        *([] if resume else shape),
         "group moving union mobile disc",
         f"fix grav moving gravity {D.fmt(g)} vector 0 -1 0",
         "fix nve moving nve/sphere disc",
