@@ -239,6 +239,7 @@ UNITS: dict[str, str] = {
     "steps": "-",
     "rows": "- (record rows of the stage)",
     "wall_s": "s",
+    "resumed": "- (times the run was resumed from a checkpoint after a Non-numeric atom coords crash)",
     # trajectories
     "t": "s",
     "x": "m",
@@ -314,6 +315,7 @@ COLUMN_UNITS = {
         "rest_rms_max",
         "rest_limit",
         "wall_s",
+        "resumed",
         "location",
         "packing_fraction",
         "bed_depth",
@@ -416,6 +418,9 @@ def impact_record(st: Stage) -> dict:
         "bed_rest_rms": i["bed_rest_rms"],
         "wall_s": i["wall_s"],
         "deck": i["deck_version"],
+        # Resumes from a checkpoint after a crash on LAMMPS's Mindlin singularity
+        # (`dem_reference._impact.RESUMABLE_ERROR`); none before they existed.
+        "resumed": len(i.get("resumed_at", ())),
     }
     return {**row, **audit_fields(i, row, "impact")}
 
@@ -1449,6 +1454,22 @@ def _with_deck(kind: str, prev: dict, old: pd.DataFrame) -> pd.DataFrame:
     return old
 
 
+def _with_resumed(new: pd.DataFrame, old: pd.DataFrame) -> pd.DataFrame:
+    """`old` with the `resumed` column of `new`'s runs: 0 for rows exported before it (no
+    run was resumed before resumes existed), after `deck` as `impact_record` places it."""
+    if not len(old) or "resumed" not in new.columns or "resumed" in old.columns:
+        return old
+    columns = list(old.columns)
+    at = (
+        columns.index("deck") + 1
+        if "deck" in columns
+        else next((k for k, c in enumerate(columns) if c in AUDIT_COLUMNS), len(columns))
+    )
+    old = old.copy()
+    old.insert(at, "resumed", "0")
+    return old
+
+
 def _export(
     kind: str,
     fresh: _Fresh,
@@ -1469,7 +1490,7 @@ def _export(
     for t in EXPORT_TABLES[kind]:
         if t.key:
             new = _text(pd.DataFrame(fresh.rows.get(t.name, [])), t.float_format)
-            old = _with_deck(kind, prev, target.tables.get(t.name, pd.DataFrame()))
+            old = _with_resumed(new, _with_deck(kind, prev, target.tables.get(t.name, pd.DataFrame())))
             if t.key == ("run_id",) and superseded.get(t.name) and len(old):
                 old = old[~old["run_id"].isin(superseded[t.name])].reset_index(drop=True)
             merged[t.name] = _merge_rows(old, new, t, replace)

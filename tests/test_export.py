@@ -524,6 +524,29 @@ def test_audit_columns_come_from_the_stage_or_the_audit_module(fake_lammps, tmp_
     assert not dem.audit_failed(merged).any()
 
 
+def test_the_runs_tables_count_resumes_and_rows_from_before_them_count_none(fake_lammps, tmp_path):
+    root, out = _exported(fake_lammps, tmp_path)
+    runs = pd.read_csv(out / "map_runs.csv")
+    # Fresh runs that never crashed: 0; the column with the run record's, before the audit's.
+    assert list(runs["resumed"]) == [0, 0]
+    assert list(runs.columns).index("resumed") < list(runs.columns).index(AUDIT_COLUMNS[0])
+    assert json.loads((out / "map_runs.csv.units.json").read_text())["resumed"].startswith("- (times")
+    # A table exported before the column: its carried rows are 0 (no run was resumed
+    # before resumes existed), the new run's its own, in the same place.
+    legacy = tmp_path / "legacy"
+    shutil.copytree(out, legacy)
+    pd.read_csv(legacy / "map_runs.csv").drop(columns=["resumed"]).to_csv(
+        legacy / "map_runs.csv", index=False
+    )
+    _as_older(legacy)
+    other = tmp_path / "cache-b"
+    _cache_with(other, [_map_plan((45.0,))])
+    dem.export_map([_map_plan((45.0,))], root=other, out=legacy)
+    merged = pd.read_csv(legacy / "map_runs.csv")
+    assert len(merged) == 3 and list(merged["resumed"]) == [0, 0, 0]
+    assert list(merged.columns) == list(runs.columns)
+
+
 # ----------------------------------------------------------------------------- the bundle
 
 
