@@ -275,7 +275,13 @@ def missing_section(ref: dict, out: Path) -> list[str]:
         {"missing": "tasks", "failed": "tasks (ran and stopped)", "core_hours": "h (core-hours, cost model)"},
     )
     if not len(table):
-        return ["", "### Not yet computed", "", "Nothing: every task of the plans is bundled."]
+        return [
+            "",
+            "### Not yet computed",
+            "",
+            "Nothing: every task of the plans is bundled.",
+            *_resumed_lines(ref),
+        ]
     failed = [
         m
         for key in ("provenance", "arm_provenance", "pad_provenance")
@@ -299,7 +305,33 @@ def missing_section(ref: dict, out: Path) -> list[str]:
         md += [f"- {m}" for m in failed]
     if any("Non-numeric atom coords" in m and "bennu" in m for m in failed):
         md += ["", _MINDLIN_SINGULARITY]
-    return md
+    return md + _resumed_lines(ref)
+
+
+def _resumed_lines(ref: dict) -> list[str]:
+    resumed = resumed_runs(ref)
+    if not len(resumed):
+        return []
+    return [
+        "",
+        "Runs resumed from a checkpoint after a `Non-numeric atom coords` crash (the stage reruns itself "
+        "with checkpoints, then resumes from the newest; column `resumed` of the runs tables):",
+        "",
+        *(f"- {r.table} {r.run_id}: {r.resumed} resume(s)" for r in resumed.itertuples()),
+    ]
+
+
+def resumed_runs(ref: dict) -> pd.DataFrame:
+    """The bundled runs that were resumed from a checkpoint (`resumed` > 0 in the runs
+    tables; a table exported before the column has none): table, run_id, resumed."""
+    rows = [
+        {"table": name, "run_id": r["run_id"], "resumed": int(r["resumed"])}
+        for name in _RUN_TABLES
+        if isinstance(ref.get(name), pd.DataFrame) and "resumed" in ref[name].columns
+        for r in ref[name].to_dict("records")
+        if pd.to_numeric(r["resumed"], errors="coerce") > 0
+    ]
+    return pd.DataFrame(rows, columns=["table", "run_id", "resumed"])
 
 
 #: Why a Bennu impact at the paper's stiffness stops with `Non-numeric atom coords`
@@ -318,7 +350,10 @@ _MINDLIN_SINGULARITY = (
     "(`tangential mindlin/force`, no division) with the Bennu bed relaxed under it (a hand-over from "
     "`mindlin` would read stored displacements as forces), first checked against `mindlin` at the Earth "
     "within the null control's chaos floor; or resuming a crashed run from a checkpoint (a perturbation at "
-    "the level of rounding, which the null control shows the outcome statistics do not depend on)."
+    "the level of rounding, which the null control shows the outcome statistics do not depend on). The pipeline "
+    "does the latter: an impact that stops with `Non-numeric atom coords` is rerun in the same stage with "
+    "checkpoints, then resumed from the newest one on a further crash (a few times at most); the runs tables "
+    "count its resumes (`resumed`)."
 )
 
 

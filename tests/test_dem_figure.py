@@ -158,3 +158,18 @@ def test_a_bennu_crash_is_explained_beside_its_failed_run(ref, tmp_path):
         missing_section({**ref, "provenance": {**ref["provenance"], "missing": [other]}}, tmp_path)
     )
     assert f"- {other}" in md and "8 G_eff a" not in md
+
+
+def test_the_report_lists_the_runs_resumed_after_a_crash(ref, tmp_path):
+    from analysis.dem_report import missing_section, resumed_runs
+
+    runs = ref["impact_runs"]
+    # The bundle's tables were exported before the column: no run counts as resumed.
+    assert len(resumed_runs(ref)) == 0
+    marked = runs.assign(resumed=[2] + [0] * (len(runs) - 1))
+    got = resumed_runs({**ref, "impact_runs": marked})
+    assert got.to_dict("records") == [
+        {"table": "impact_runs", "run_id": runs["run_id"].iloc[0], "resumed": 2}
+    ]
+    md = "\n".join(missing_section({**ref, "impact_runs": marked}, tmp_path))
+    assert f"- impact_runs {runs['run_id'].iloc[0]}: 2 resume(s)" in md
