@@ -127,32 +127,36 @@ def _audit_before(
     ]
 
 
-def _force_max(prior: float | None) -> str:
-    """The deck's expression of the largest sampled grain-grain force of the whole run [N]:
-    the run's own samples and, in a run continued from a checkpoint, the largest force
-    before it (`prior`, read from `_CHECKPOINT_FORCE`)."""
-    own = "max(f_gfmaxv)"
+def _running_max(prior: float | None, vector: str = "gfmaxv") -> str:
+    """The deck's expression of the largest value a `fix vector` (`vector`) sampled over
+    the whole run: its own samples and, in a run continued from a checkpoint, the largest
+    before it (`prior`, read from `_CHECKPOINT_MAXIMA`). The audit's is the largest
+    grain-grain force [N] (`gfmaxv`)."""
+    own = f"max(f_{vector})"
     return own if prior is None else f"ternary({own}>{D.fmt(prior)},{own},{D.fmt(prior)})"
 
 
-#: Written at each checkpoint step of a checkpointed impact: the step and the largest
-#: sampled grain-grain force so far (`_force_max`), which a run resumed there starts from.
-_CHECKPOINT_FORCE = "ck_force.txt"
+#: Written at each checkpoint step of a checkpointed impact: the step and the running
+#: maxima (`_running_max`) a run resumed there starts from.
+_CHECKPOINT_MAXIMA = "ck_maxima.txt"
 
 
-def _audit_checkpoint(checkpoint: int, prior: float | None = None) -> list[str]:
-    """Deck line of a checkpointed closed run: the largest grain force up to each
-    checkpoint step (`checkpoint` a multiple of the force stride, so the samples exist)."""
-    return [
-        f'fix ckforce all print {checkpoint} "$(step) $({_force_max(prior)}:%.17g)" '
-        f"append {_CHECKPOINT_FORCE} screen no"
-    ]
+def _audit_checkpoint(
+    checkpoint: int, vectors: tuple[str, ...] = ("gfmaxv",), priors: tuple[float, ...] | None = None
+) -> list[str]:
+    """Deck line of a checkpointed closed run: the running maxima of `vectors` (the audit's
+    largest grain force first) at each checkpoint step, a multiple of every vector's
+    sampling interval (so each has a sample there)."""
+    values = " ".join(
+        f"$({_running_max(None if priors is None else priors[k], v)}:%.17g)" for k, v in enumerate(vectors)
+    )
+    return [f'fix ckmax all print {checkpoint} "$(step) {values}" append {_CHECKPOINT_MAXIMA} screen no']
 
 
 def _audit_after(rigid: Rigid | None = None, prior: float | None = None) -> list[str]:
     return [
         _contacts_dump("contacts_end.txt"),
-        f'print "$({_mech(rigid)}:%.17g) $({_force_max(prior)}:%.17g) $(count(all))" file audit_end.txt screen no',
+        f'print "$({_mech(rigid)}:%.17g) $({_running_max(prior)}:%.17g) $(count(all))" file audit_end.txt screen no',
     ]
 
 
@@ -195,21 +199,21 @@ def _trim_dump(path: Path, last: float) -> None:
 def _audit_trim(path: Path, last: float) -> None:
     """The audit's per-output files of a closed run, trimmed to step `last` (`_trim_table`)."""
     _trim_table(path / "energy.txt", last)
-    _trim_table(path / _CHECKPOINT_FORCE, last)
+    _trim_table(path / _CHECKPOINT_MAXIMA, last)
     _trim_dump(path / "pairs.dump", last)
 
 
-def _checkpoint_force(path: Path, step: int) -> float:
-    """The largest grain force up to checkpoint `step` (`_audit_checkpoint`) [N].
+def _checkpoint_maxima(path: Path, step: int) -> tuple[float, ...]:
+    """The running maxima at checkpoint `step` (`_audit_checkpoint`), in its order.
 
     Raises:
         KeyError: no record at that step.
     """
-    table = np.loadtxt(path / _CHECKPOINT_FORCE, ndmin=2, comments="#")
+    table = np.loadtxt(path / _CHECKPOINT_MAXIMA, ndmin=2, comments="#")
     rows = table[table[:, 0].astype(int) == step]
     if not len(rows):
         raise KeyError(step)
-    return float(rows[-1, 1])
+    return tuple(float(v) for v in rows[-1, 1:])
 
 
 def _driven_audit_before(stride: int) -> list[str]:

@@ -26,8 +26,9 @@ from ._audit_deck import (
     _audit_read,
     _audit_stride,
     _audit_trim,
-    _checkpoint_force,
+    _checkpoint_maxima,
     _contact_pairs,
+    _running_max,
     _trim_table,
 )
 from ._beds import _bed_grains, _bed_record, _from_restart, local_surface
@@ -227,13 +228,17 @@ def run_impact(
                     if checkpoint is None
                     else [
                         f"restart {checkpoint} {_CHECKPOINTS[0]} {_CHECKPOINTS[1]}",
-                        *_audit_checkpoint(checkpoint, None if resume is None else resume.force),
+                        *_audit_checkpoint(checkpoint, maxima, None if resume is None else resume.maxima),
                     ]
                 ),
                 D.thermo(every * 10),
                 f"run {total}" + (" upto" if again else ""),
-                *_audit_after(rigid, None if resume is None else resume.force),
-                *(_diagnostics_after(rigid) if diagnostics else []),
+                *_audit_after(rigid, None if resume is None else resume.maxima[0]),
+                *(
+                    _diagnostics_after(rigid, None if resume is None else resume.maxima[1])
+                    if diagnostics
+                    else []
+                ),
             ]
         )
 
@@ -242,8 +247,10 @@ def run_impact(
             (path / "pad.rigid").write_text(_pad_infile(shape, bed, a, x0, y0, u0, w0))
         return deck(), total
 
-    # A checkpoint every few outputs, on a step where the audit has a force sample.
+    # A checkpoint every few outputs, on a step where the audit has a force sample; the
+    # running maxima a resume carries on (the audit's grain force, the diagnostics' disc force).
     checkpoint = math.lcm(CHECKPOINT_OUTPUTS * every, _audit_stride(numerics))
+    maxima = ("gfmaxv", "fdiscv") if diagnostics else ("gfmaxv",)
     resumed_at: list[int] = []
 
     def rerun(path: Path, error: DemError, attempt: int) -> str | None:
@@ -258,9 +265,9 @@ def run_impact(
                     f.unlink()
             build(path)
             return deck(checkpoint)
-        # The disc's deck only: a pad's rigid body (centre, spin) is not set up from a
-        # restart here, and diagnostics keep per-step maxima a resume would not see.
-        if shape is not None or diagnostics or len(resumed_at) >= MAX_RESUMES:
+        # The disc's deck only: a pad's rigid body (its infile's centre and velocity are
+        # the release's) is not set up from a restart here.
+        if shape is not None or len(resumed_at) >= MAX_RESUMES:
             return None
         start = _newest_checkpoint(path, set(resumed_at))
         if start is None:
@@ -270,7 +277,7 @@ def run_impact(
         _trim_table(path / "avg.txt", step)
         _audit_trim(path, step)
         resumed_at.append(step)
-        return deck(checkpoint, _Resume(file, step, _checkpoint_force(path, step)))
+        return deck(checkpoint, _Resume(file, step, _checkpoint_maxima(path, step)))
 
     def finish(path: Path) -> dict:
         if resumed_at:
@@ -368,11 +375,12 @@ def _resumable(error: DemError) -> bool:
 @dataclass(frozen=True)
 class _Resume:
     """Where a resumed impact starts: its checkpoint `file` (in the stage folder), the
-    `step` it holds, and the largest grain force sampled before it [N]."""
+    `step` it holds, and the running maxima before it (`_audit_checkpoint`: the largest
+    grain force [N], then with diagnostics the largest disc force [N])."""
 
     file: str
     step: int
-    force: float
+    maxima: tuple[float, ...]
 
 
 def _newest_checkpoint(path: Path, used: set[int]) -> tuple[int, str] | None:
@@ -586,10 +594,12 @@ def _diagnostics_before(g: float, n_disc: int, rigid: Rigid | None = None) -> li
     ]
 
 
-def _diagnostics_after(rigid: Rigid | None = None) -> list[str]:
+def _diagnostics_after(rigid: Rigid | None = None, prior: float | None = None) -> list[str]:
+    """The energy at the end and the largest disc force of the run (`prior`: the largest
+    before the checkpoint a resumed run started from) [J, N]."""
     mech = "c_mech" if rigid is None else rigid.energy
     return [
-        f'print "$({mech}:%.17g) $(max(f_fdiscv):%.17g)" file energy_end.txt screen no',
+        f'print "$({mech}:%.17g) $({_running_max(prior, "fdiscv")}:%.17g)" file energy_end.txt screen no',
     ]
 
 

@@ -27,8 +27,9 @@ def _steps(path):
 
 @pytest.mark.dem
 @pytest.mark.slow
+@pytest.mark.parametrize("opts", [{}, {"keep_history": False, "diagnostics": True}], ids=["plain", "arms"])
 def test_a_crashed_impact_is_resumed_with_its_trajectory_and_audit_whole(
-    tiny_earth, seeded_cache, tmp_path, monkeypatch
+    tiny_earth, seeded_cache, tmp_path, monkeypatch, opts
 ):
     bed, earth = tiny_earth
     root = seeded_cache(tmp_path / "cache")
@@ -41,6 +42,9 @@ def test_a_crashed_impact_is_resumed_with_its_trajectory_and_audit_whole(
         if len(decks) == 2:  # the rerun with checkpoints went to the end: keep its outputs
             snap = np.loadtxt(deck.parent / "snap.txt", ndmin=2)
             straight["snap"] = snap
+            straight["force"] = float((deck.parent / "audit_end.txt").read_text().split()[1])
+            if opts:
+                straight["disc"] = float((deck.parent / "energy_end.txt").read_text().split()[1])
             # The newest checkpoint cut short (as by a crash while it was written): the
             # resume starts from the one before, a longer stretch to compare.
             every = int(np.diff(np.unique(snap[:, 0]))[0])
@@ -53,7 +57,7 @@ def test_a_crashed_impact_is_resumed_with_its_trajectory_and_audit_whole(
             raise dem.DemError(NAN)
 
     monkeypatch.setattr(_cache, "run_deck", crashing)
-    imp = dem.run_impact(earth, bed, dem.Numerics(), SPEC, root=root)
+    imp = dem.run_impact(earth, bed, dem.Numerics(), SPEC, root=root, **opts)
     first, again, resumed = decks
     assert "\nrestart " not in first and "\nrestart " in again and "ck.a ck.b" in again
     # The resume reads the checkpoint, creates nothing, records no second release state
@@ -84,17 +88,18 @@ def test_a_crashed_impact_is_resumed_with_its_trajectory_and_audit_whole(
         steps = _steps(imp.path / name)
         assert (np.diff(steps) == every).all() and steps[-1] == snap[-1, 0], name
 
-    # Up to the checkpoint the rows are the straight run's; after it the resumed run
-    # follows it to rounding grown over a dozen output intervals (measured 3e-8 a: the
-    # restart's reneighbouring is a perturbation, but at the level of rounding).
+    # Up to the checkpoint the rows are the straight run's. After it the resumed run starts
+    # within rounding of it (measured 4e-13 m, 6e-11 a, one output on) and the difference
+    # grows as contacts make and break (measured 1e-8 to 1e-5 a a dozen outputs on): the
+    # restart's reneighbouring is a perturbation at the level of rounding.
     ref = straight["snap"]
     ref = ref[np.unique(ref[:, 0], return_index=True)[1]]  # the first run prints step 0 twice
     n = int(np.searchsorted(snap[:, 0], step, side="right"))
     assert np.array_equal(snap[:n], ref[:n])
     m = min(len(snap), len(ref))
-    a = SPEC.radius
     assert m - n >= _impact.CHECKPOINT_OUTPUTS
-    assert np.abs(snap[n:m, 2:4] - ref[n:m, 2:4]).max() < 1e-6 * a
+    dev = np.abs(snap[n:m, 2:4] - ref[n:m, 2:4]).max(axis=1) / SPEC.radius
+    assert dev[0] < 1e-9 and dev.max() < 1e-3
 
     # The audit passes with the energy sampled at every output step across the resume.
     audit = info["audit"]
@@ -102,6 +107,13 @@ def test_a_crashed_impact_is_resumed_with_its_trajectory_and_audit_whole(
     total = np.loadtxt(imp.path / "energy_total.txt")
     assert np.array_equal(total[:, 0].astype(int), _steps(imp.path / "energy.txt"))
     assert (total[:, 0] > step).any() and (total[:, 0] < step).any()
+    # The largest forces are the whole run's: the impact's peak comes before the
+    # checkpoint, so the resumed run alone would miss it.
+    f_max = float((imp.path / "audit_end.txt").read_text().split()[1])
+    assert f_max == pytest.approx(straight["force"], rel=1e-9)
+    if opts:
+        assert info["disc_force_peak"] == pytest.approx(straight["disc"], rel=1e-9)
+        assert info["contacts_start"] > 0 and np.isfinite(info["energy_dissipated"])
 
 
 @pytest.mark.dem
