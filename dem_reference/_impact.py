@@ -140,9 +140,19 @@ def run_impact(
     deviations from the rectangle (`PadShape.outline`) and `clump_strain`, the largest
     relative change of the distance between the first and last member over the run.
 
+    A run that stops with `Non-numeric atom coords` (`RESUMABLE_ERROR`: LAMMPS's Mindlin
+    law dividing by the zero stiffness of a new contact whose overlap rounds to 0.0) is run
+    again in the same stage from the release, with a checkpoint every `CHECKPOINT_OUTPUTS`
+    output intervals; on a further such crash it continues from the newest checkpoint
+    (at most `MAX_RESUMES` times; a disc only, a pad is not resumed), its outputs trimmed
+    to the checkpoint's step and appended to. The first run's deck is the same as without
+    this. The record adds `attempts`, `attempt_errors` and `resumed_at` (the checkpoints'
+    steps); the failed runs' decks and logs are kept in `attempt-<n>/`.
+
     Raises:
         DemError: the bed failed the rest criterion (`bed_at_rest`), or the LAMMPS run
-            failed.
+            failed (after a crash on the Mindlin singularity: the last run's error, when
+            the resumes are spent or no checkpoint is left to start from).
     """
     g = parent.g
     gamma_s = parent.gamma_s
@@ -253,7 +263,15 @@ def run_impact(
     maxima = ("gfmaxv", "fdiscv") if diagnostics else ("gfmaxv",)
     resumed_at: list[int] = []
 
+    def trim(path: Path, last: float) -> None:
+        """Every per-output file, whole and in step order up to step `last`."""
+        _trim_table(path / "snap.txt", last)
+        _trim_table(path / "avg.txt", last)
+        _audit_trim(path, last)
+
     def rerun(path: Path, error: DemError, attempt: int) -> str | None:
+        """The next deck after failed run `attempt` (`_stage`'s `rerun`): None unless the
+        run crashed on the Mindlin singularity (`RESUMABLE_ERROR`)."""
         if not _resumable(error):
             return None
         if attempt == 1:
@@ -273,18 +291,13 @@ def run_impact(
         if start is None:
             return None
         step, file = start
-        _trim_table(path / "snap.txt", step)
-        _trim_table(path / "avg.txt", step)
-        _audit_trim(path, step)
+        trim(path, step)
         resumed_at.append(step)
         return deck(checkpoint, _Resume(file, step, _checkpoint_maxima(path, step)))
 
     def finish(path: Path) -> dict:
         if resumed_at:
-            # The steps the resumed run wrote again (its checkpoint's) appear once.
-            _trim_table(path / "snap.txt", math.inf)
-            _trim_table(path / "avg.txt", math.inf)
-            _audit_trim(path, math.inf)
+            trim(path, math.inf)  # the step a resumed run wrote again (its checkpoint's) once
         for name in _CHECKPOINTS:
             (path / name).unlink(missing_ok=True)
         extra = _diagnostics_read(path, grains) if diagnostics else {}

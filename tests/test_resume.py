@@ -60,6 +60,10 @@ def test_a_crashed_impact_is_resumed_with_its_trajectory_and_audit_whole(
     imp = dem.run_impact(earth, bed, dem.Numerics(), SPEC, root=root, **opts)
     first, again, resumed = decks
     assert "\nrestart " not in first and "\nrestart " in again and "ck.a ck.b" in again
+    # The rerun is the first run with its checkpoints (and their force record) added.
+    assert [
+        ln for ln in again.splitlines() if not ln.startswith(("restart ", "fix ckmax "))
+    ] == first.splitlines()
     # The resume reads the checkpoint, creates nothing, records no second release state
     # and runs to the first run's end step.
     assert "read_restart ck." in resumed and "create_atoms" not in resumed
