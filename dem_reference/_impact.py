@@ -11,16 +11,29 @@ outputs) is the disc's.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from . import _decks as D
-from ._audit_deck import Rigid, _audit_after, _audit_before, _audit_read, _audit_stride, _contact_pairs
+from ._audit_deck import (
+    Rigid,
+    _audit_after,
+    _audit_before,
+    _audit_checkpoint,
+    _audit_read,
+    _audit_stride,
+    _audit_trim,
+    _checkpoint_maxima,
+    _contact_pairs,
+    _running_max,
+    _trim_table,
+)
 from ._beds import _bed_grains, _bed_record, _from_restart, local_surface
-from ._cache import Progress, Stage, _stage
-from ._engine import DemError
+from ._cache import Progress, Stage, _stage, current_ranks
+from ._engine import DemError, run_deck
 from ._params import (
     BedSpec,
     ImpactSpec,
@@ -127,9 +140,19 @@ def run_impact(
     deviations from the rectangle (`PadShape.outline`) and `clump_strain`, the largest
     relative change of the distance between the first and last member over the run.
 
+    A run that stops with `Non-numeric atom coords` (`RESUMABLE_ERROR`: LAMMPS's Mindlin
+    law dividing by the zero stiffness of a new contact whose overlap rounds to 0.0) is run
+    again in the same stage from the release, with a checkpoint every `CHECKPOINT_OUTPUTS`
+    output intervals; on a further such crash it continues from the newest checkpoint
+    (at most `MAX_RESUMES` times; a disc only, a pad is not resumed), its outputs trimmed
+    to the checkpoint's step and appended to. The first run's deck is the same as without
+    this. The record adds `attempts`, `attempt_errors` and `resumed_at` (the checkpoints'
+    steps); the failed runs' decks and logs are kept in `attempt-<n>/`.
+
     Raises:
         DemError: the bed failed the rest criterion (`bed_at_rest`), or the LAMMPS run
-            failed.
+            failed (after a crash on the Mindlin singularity: the last run's error, when
+            the resumes are spent or no checkpoint is left to start from).
     """
     g = parent.g
     gamma_s = parent.gamma_s
@@ -160,45 +183,123 @@ def run_impact(
     rigid = None if shape is None else Rigid("pad", "rig", mass)
     members = 1 if shape is None else len(shape.members(a))
 
-    def build(path: Path) -> tuple[str, int]:
-        if shape is not None:
-            (path / "pad.rigid").write_text(_pad_infile(shape, bed, a, x0, y0, u0, w0))
-        deck = "\n".join(
+    def deck(checkpoint: int | None = None, resume: _Resume | None = None) -> str:
+        """The impact's deck. `checkpoint`: write a restart every that many steps
+        (`restart K ck.a ck.b`) and the audit's largest force at those steps. `resume`: the
+        run continued from a checkpoint to the same end step, its outputs appended."""
+        if resume is None:
+            head = _from_restart(
+                parent,
+                bed,
+                numerics,
+                gamma_s,
+                multi=True,
+                impactor_cohesion=spec.impactor_cohesion,
+                keep_history=keep_history,
+            )
+        else:
+            # Everything a restart does not keep (neighbour and communication settings,
+            # the contact law, fixes, computes, variables) is set again as in the first run;
+            # the floor's contact history comes back with its fix's id.
+            head = "\n".join(
+                [
+                    D.header(current_ranks()),
+                    f"read_restart {resume.file}",
+                    D.interactions(
+                        bed, numerics, gamma_s, multi=True, impactor_cohesion=spec.impactor_cohesion
+                    ),
+                ]
+            )
+        again = resume is not None
+        mode = "append" if again else "file"
+        return "\n".join(
             [
-                "# drft DEM stage: impact" + ("" if shape is None else " (rigid pad)"),
-                _from_restart(
-                    parent,
-                    bed,
-                    numerics,
-                    gamma_s,
-                    multi=True,
-                    impactor_cohesion=spec.impactor_cohesion,
-                    keep_history=keep_history,
-                ),
+                "# drft DEM stage: impact"
+                + ("" if shape is None else " (rigid pad)")
+                + ("" if resume is None else f", resumed at step {resume.step} from {resume.file}"),
+                head,
                 *(
-                    _disc_lines(bed, a, x0, y0, u0, w0, n_disc, g, dt, surface)
+                    _disc_lines(bed, a, x0, y0, u0, w0, n_disc, g, dt, surface, resume=again)
                     if shape is None
                     else _pad_lines(shape, bed, a, x0, y0, u0, w0, n_disc, g, dt, surface)
                 ),
-                f"fix avg all ave/time 1 {every} {every} v_nc v_fxd v_fyd v_om file avg.txt",
+                f"fix avg all ave/time 1 {every} {every} v_nc v_fxd v_fyd v_om {mode} avg.txt",
                 f'fix snap all print {every} "$(step) $(time:%.9e) ${{xu}} ${{yd}} ${{ud}} ${{wd}} ${{om}}" '
-                "file snap.txt screen no",
+                f"{mode} snap.txt screen no",
                 "variable spd equal sqrt(v_ud^2+v_wd^2)",
                 f"variable stop equal (step>{min_steps})*((v_spd<{D.fmt(spec.rest_speed * math.sqrt(g * a))})"
                 f"+(v_yd>{D.fmt(escape)})*(v_wd>0))",
                 f"fix halt all halt {every} v_stop > 0.5 error continue message no",
-                *_audit_before(g, every, _audit_stride(numerics), rigid),
+                *_audit_before(g, every, _audit_stride(numerics), rigid, resume=again),
                 *(_diagnostics_before(g, n_disc, rigid) if diagnostics else []),
                 *(_pad_rigidity_before(n_disc, members, every) if shape is not None else []),
+                *(
+                    []
+                    if checkpoint is None
+                    else [
+                        f"restart {checkpoint} {_CHECKPOINTS[0]} {_CHECKPOINTS[1]}",
+                        *_audit_checkpoint(checkpoint, maxima, None if resume is None else resume.maxima),
+                    ]
+                ),
                 D.thermo(every * 10),
-                f"run {total}",
-                *_audit_after(rigid),
-                *(_diagnostics_after(rigid) if diagnostics else []),
+                f"run {total}" + (" upto" if again else ""),
+                *_audit_after(rigid, None if resume is None else resume.maxima[0]),
+                *(
+                    _diagnostics_after(rigid, None if resume is None else resume.maxima[1])
+                    if diagnostics
+                    else []
+                ),
             ]
         )
-        return deck, total
+
+    def build(path: Path) -> tuple[str, int]:
+        if shape is not None:
+            (path / "pad.rigid").write_text(_pad_infile(shape, bed, a, x0, y0, u0, w0))
+        return deck(), total
+
+    # A checkpoint every few outputs, on a step where the audit has a force sample; the
+    # running maxima a resume carries on (the audit's grain force, the diagnostics' disc force).
+    checkpoint = math.lcm(CHECKPOINT_OUTPUTS * every, _audit_stride(numerics))
+    maxima = ("gfmaxv", "fdiscv") if diagnostics else ("gfmaxv",)
+    resumed_at: list[int] = []
+
+    def trim(path: Path, last: float) -> None:
+        """Every per-output file, whole and in step order up to step `last`."""
+        _trim_table(path / "snap.txt", last)
+        _trim_table(path / "avg.txt", last)
+        _audit_trim(path, last)
+
+    def rerun(path: Path, error: DemError, attempt: int) -> str | None:
+        """The next deck after failed run `attempt` (`_stage`'s `rerun`): None unless the
+        run crashed on the Mindlin singularity (`RESUMABLE_ERROR`)."""
+        if not _resumable(error):
+            return None
+        if attempt == 1:
+            # Run again from the release with checkpoints: writing them reneighbours on
+            # their steps, a perturbation at the level of rounding (measured: enough to
+            # pass the step a Bennu run crashed at).
+            for f in path.iterdir():
+                if f.is_file():
+                    f.unlink()
+            build(path)
+            return deck(checkpoint)
+        # The disc's deck only: a pad's rigid body (its infile's centre and velocity are
+        # the release's) is not set up from a restart here.
+        if shape is not None or len(resumed_at) >= MAX_RESUMES:
+            return None
+        start = _newest_checkpoint(path, set(resumed_at))
+        if start is None:
+            return None
+        step, file = start
+        trim(path, step)
+        resumed_at.append(step)
+        return deck(checkpoint, _Resume(file, step, _checkpoint_maxima(path, step)))
 
     def finish(path: Path) -> dict:
+        if resumed_at:
+            trim(path, math.inf)  # the step a resumed run wrote again (its checkpoint's) once
+        for name in _CHECKPOINTS:
+            (path / name).unlink(missing_ok=True)
         extra = _diagnostics_read(path, grains) if diagnostics else {}
         radius = a if shape is None else shape.member_radius(a)
         audit = _audit_read(path, grains, bed, gamma_s, 0.5 * mass * (u0**2 + w0**2), radius, members)
@@ -239,6 +340,8 @@ def run_impact(
             "bed_ke_ratio": parent.info["ke_per_grain"] / (bed.disc_mass(bed.r_mean) * g * bed.r_mean),
             **extra,
             "audit": audit,
+            # Steps of the checkpoints the run was resumed from after a crash (`rerun`).
+            "resumed_at": list(resumed_at),
         }
 
     record = {
@@ -256,11 +359,64 @@ def run_impact(
         record["shape"] = shape
     if diagnostics:
         record["diagnostics"] = DIAGNOSTICS_VERSION
-    return _stage("impact", record, build, finish, root, progress)
+    return _stage("impact", record, build, finish, root, progress, rerun=rerun)
 
 
 #: Version of the impact diagnostics (in the key of impacts that record them).
 DIAGNOSTICS_VERSION = 1
+
+#: The crash an impact is rerun after: a NaN position, as LAMMPS's Mindlin law makes of a
+#: new contact whose overlap rounds to 0.0 (it divides by the contact's stiffness 8 G_eff a,
+#: zero there). A rounding event: a run perturbed at the level of rounding passes it.
+RESUMABLE_ERROR = "Non-numeric atom coords"
+
+#: The most times a crashed impact is resumed from a checkpoint (after one rerun with
+#: checkpoints from the release); a further crash fails the stage with its error.
+MAX_RESUMES = 3
+
+#: Output intervals between checkpoints of a rerun impact.
+CHECKPOINT_OUTPUTS = 10
+
+#: The checkpoint files a rerun impact alternates between (`restart N a b`).
+_CHECKPOINTS = ("ck.a", "ck.b")
+
+
+def _resumable(error: DemError) -> bool:
+    return RESUMABLE_ERROR in str(error)
+
+
+@dataclass(frozen=True)
+class _Resume:
+    """Where a resumed impact starts: its checkpoint `file` (in the stage folder), the
+    `step` it holds, and the running maxima before it (`_audit_checkpoint`: the largest
+    grain force [N], then with diagnostics the largest disc force [N])."""
+
+    file: str
+    step: int
+    maxima: tuple[float, ...]
+
+
+def _newest_checkpoint(path: Path, used: set[int]) -> tuple[int, str] | None:
+    """The newest checkpoint in `path` that LAMMPS reads whole and that no resume started
+    from (a run on one rank is deterministic: resuming at the same step crashes again),
+    as (its step, its file name); None if there is none."""
+    found = []
+    for name in _CHECKPOINTS:
+        if not (path / name).is_file():
+            continue
+        probe = path / f"probe-{name}.lammps"
+        probe.write_text(f'read_restart {name}\nprint "$(step)" file probe-{name}.step screen no\n')
+        try:
+            run_deck(probe)
+            step = int((path / f"probe-{name}.step").read_text().split()[0])
+        except (DemError, OSError, ValueError, IndexError):
+            continue
+        finally:
+            for f in path.glob(f"probe-{name}.*"):
+                f.unlink()
+        if step not in used:
+            found.append((step, name))
+    return max(found, default=None)
 
 
 def _disc_lines(
@@ -274,18 +430,25 @@ def _disc_lines(
     g: float,
     dt: float,
     surface: float,
+    *,
+    resume: bool = False,
 ) -> list[str]:
     """The disc and its outputs: the variables `xu`, `yd`, `ud`, `wd`, `om`, `nc`, `fxd`,
-    `fyd` that the impact's output and stop rule read."""
+    `fyd` that the impact's output and stop rule read. `resume=True`: the lines of a run
+    continued from a checkpoint, whose disc (size, mass, motion, groups) the restart holds."""
+    create = [f"create_atoms 2 single {D.fmt(x0)} {D.fmt(y0)} 0 units box"]
+    shape = [
+        f"set group disc diameter {D.fmt(2 * a)}",
+        f"set group disc density/disc {D.fmt(bed.areal_density)}",
+        f"velocity disc set {D.fmt(u0)} {D.fmt(w0)} 0 units box",
+    ]
     return [
-        f"create_atoms 2 single {D.fmt(x0)} {D.fmt(y0)} 0 units box",
+        *([] if resume else create),
         "group disc type 2",
         # Division by zero (a LAMMPS error) if create_atoms skipped the point.
         "variable ndisc equal 1/(count(disc)==1)",
         'print "impactor count check ${ndisc}"',
-        f"set group disc diameter {D.fmt(2 * a)}",
-        f"set group disc density/disc {D.fmt(bed.areal_density)}",
-        f"velocity disc set {D.fmt(u0)} {D.fmt(w0)} 0 units box",
+        *([] if resume else shape),
         "group moving union mobile disc",
         f"fix grav moving gravity {D.fmt(g)} vector 0 -1 0",
         "fix nve moving nve/sphere disc",
@@ -444,10 +607,12 @@ def _diagnostics_before(g: float, n_disc: int, rigid: Rigid | None = None) -> li
     ]
 
 
-def _diagnostics_after(rigid: Rigid | None = None) -> list[str]:
+def _diagnostics_after(rigid: Rigid | None = None, prior: float | None = None) -> list[str]:
+    """The energy at the end and the largest disc force of the run (`prior`: the largest
+    before the checkpoint a resumed run started from) [J, N]."""
     mech = "c_mech" if rigid is None else rigid.energy
     return [
-        f'print "$({mech}:%.17g) $(max(f_fdiscv):%.17g)" file energy_end.txt screen no',
+        f'print "$({mech}:%.17g) $({_running_max(prior, "fdiscv")}:%.17g)" file energy_end.txt screen no',
     ]
 
 
