@@ -113,7 +113,8 @@ def audit_section(ref: dict, out: Path) -> list[str]:
         "with the motion between samples: the booked total jittered by more than the 1 % threshold, and the "
         "jitter grew with gamma_s. Impacts since then dump each contact's tangential force and book "
         f"F_t^2 / (2 k_t), k_t = 8 G_eff a (`{dem.TANGENTIAL_BASIS}`); the failed runs were rerun with "
-        "it (the same deck and key: LAMMPS on one rank is deterministic, so the trajectory is the same run's). "
+        "it (the same key and dynamics, the deck adding only output columns; LAMMPS on one rank is "
+        "deterministic, so the trajectory is bit for bit the first run's). "
         "The tables below give each cell's largest rise by basis.",
     ]
     every_step = ("sampled", dem.TANGENTIAL_BASIS)

@@ -69,7 +69,8 @@ BAND_Z = 1.959963984540054
 HOLDOUTS = ("locations", "cells", "moon-from-earth")
 
 #: Levenberg-Marquardt iterations of each fit: the paper's groups converge in about 35 on
-#: the bundle, the deep-drag form's four in about 45 (its k_lam and q trade along a ridge).
+#: the bundle; the deep-drag form's four take 44-76 at Bo = inf and its Bond-matched fits do
+#: not converge in 80 (k_lam and q trade along a ridge: only k_lam q is determined).
 FIT_ITERATIONS = 80
 
 #: The arms whose impacts are skill targets: the main series' Earth member and the paper's

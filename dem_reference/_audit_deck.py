@@ -264,7 +264,7 @@ def _audit_read(
     disc_radius: float,
     members: int = 1,
 ) -> dict:
-    """The audit of an impact (`dem_reference._audit.judge`, basis `sampled`); the
+    """The audit of an impact (`dem_reference._audit.judge`, basis `TANGENTIAL_BASIS`); the
     impactor is the `members` atoms after the grains, each of radius `disc_radius`."""
     ids = set(grains["id"].astype(int))
     before = _contact_pairs(path / "contacts_start.txt", ids)
@@ -302,8 +302,12 @@ def _audit_read(
         ]
     )
     bound = hertz_overlap_bound(f_max, bed.material.effective_modulus, bed.r_min, bed.r_max, gamma_s)
+    # A run whose dumps carry each contact's tangential force books its springs.
+    entries = next(
+        ln for ln in (path / "contacts_start.txt").read_text().splitlines() if ln.startswith("ITEM: ENTRIES")
+    )
     return judge(
-        basis=TANGENTIAL_BASIS,
+        basis=TANGENTIAL_BASIS if "c_pdist[3]" in entries else "sampled",
         overlap_bound=bound,
         energy_gain=energy_gain(energy, release_energy),
         contacts_kept=len(after) / len(before) if before else None,

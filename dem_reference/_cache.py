@@ -363,13 +363,18 @@ def _stage(
                 for f in (deck, deck.with_suffix(".log"), deck.with_suffix(".stderr")):
                     if f.exists():
                         f.rename(kept / f.name)
-                deck_text = rerun(tmp, exc, len(errors))
+                try:
+                    deck_text = rerun(tmp, exc, len(errors))
+                except (KeyError, ValueError, OSError) as why:
+                    # A rerun that cannot be prepared (an unreadable output of the crashed
+                    # run) fails the stage as a failed run, not as a traceback.
+                    deck_text, exc = None, DemError(f"{exc} (no rerun: {type(why).__name__}: {why})")
                 if deck_text is None:
                     # The failed folder shows the last error where `_failed_reason` reads it.
                     for f in list(kept.iterdir()):
                         f.rename(tmp / f.name)
                     kept.rmdir()
-                    raise
+                    raise exc from None
                 deck.write_text(deck_text)
         results = finish(tmp)
         if rerun is not None:

@@ -330,6 +330,14 @@ COLUMN_UNITS = {
 # ------------------------------------------------------------------------- row builders
 
 
+def release_deck(folder: Path) -> Path:
+    """The deck of a stage folder that ran from its start: `in.lammps`, or for an impact
+    resumed after a crash (`attempt-2/` kept), the checkpointed rerun's deck (the last deck
+    is then a resume, which reads checkpoints a finished stage no longer has)."""
+    rerun = folder / "attempt-2" / "in.lammps"
+    return rerun if rerun.exists() else folder / "in.lammps"
+
+
 def classifier_version() -> str:
     """The version string of the outcome classifier that labels exported runs."""
     import drft
@@ -803,7 +811,7 @@ def _collect_reference(plan, root: Path) -> _Fresh:
                     fresh.tasks[label] = ("tensile_runs", run_id)
                 else:  # a bed task (`bed earth`): its row comes with the other beds
                     fresh.tasks[label] = ("beds", st.key)
-                fresh.decks[deck] = st.path / "in.lammps"
+                fresh.decks[deck] = release_deck(st.path)
 
             _build(fresh, label, st, make)
     for st in memo.values():

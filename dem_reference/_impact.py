@@ -405,10 +405,19 @@ def _newest_checkpoint(path: Path, used: set[int]) -> tuple[int, str] | None:
         if not (path / name).is_file():
             continue
         probe = path / f"probe-{name}.lammps"
-        probe.write_text(f'read_restart {name}\nprint "$(step)" file probe-{name}.step screen no\n')
+        # The centre of mass and its velocity too: a checkpoint written after a NaN
+        # appeared, before LAMMPS stopped on it, reads whole but cannot be resumed.
+        probe.write_text(
+            f"read_restart {name}\n"
+            f'print "$(step) $(xcm(all,x)) $(xcm(all,y)) $(vcm(all,x)) $(vcm(all,y))" '
+            f"file probe-{name}.step screen no\n"
+        )
         try:
             run_deck(probe)
-            step = int((path / f"probe-{name}.step").read_text().split()[0])
+            first, *rest = (path / f"probe-{name}.step").read_text().split()
+            step = int(first)
+            if len(rest) != 4 or not all(math.isfinite(float(v)) for v in rest):
+                continue
         except (DemError, OSError, ValueError, IndexError):
             continue
         finally:

@@ -13,7 +13,15 @@ from ._paper import PAPER_ALPHA_X
 from ._presets import GRAIN_DENSITY, IMPACTOR_RADIUS, PACKING_FRACTION
 from ._state import DISC_INERTIA
 
-__all__ = ["Impactor", "Medium", "SolverSettings", "PAPER_ALPHA_X", "default_zeta", "ALPHA_MODELS"]
+__all__ = [
+    "Impactor",
+    "Medium",
+    "SolverSettings",
+    "PAPER_ALPHA_X",
+    "default_zeta",
+    "ALPHA_MODELS",
+    "MEDIUM_FORMS",
+]
 
 ALPHA_MODELS = ("li2013", "normal")
 

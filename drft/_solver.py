@@ -274,7 +274,8 @@ def tractions(y, k: Coefficients, alpha_model: str | Callable, n_gauss: int, coh
       intrusion a velocity dependence that crosses over to a depth dependence, the two not
       additive (Roth, Han & Jaeger 2021, arXiv:1910.10358; Roth et al., arXiv:1910.03173: the
       depth term follows the mass of flowing grains): the deeper the disc, the more grains
-      it sets moving. The factor is 1 at the surface, so the first touch is the paper's.
+      it sets moving. The factor is 1 at the surface, so the first touch is the paper's for
+      the same lambda (the bundle's fits make lambda small and q large: see `analysis.skill`).
       (Those papers' abstracts were read, not their text.)
 
     Arguments:

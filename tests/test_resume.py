@@ -10,6 +10,7 @@ import pytest
 import dem_reference as dem
 from dem_reference import _cache, _impact
 from dem_reference._audit_deck import _audit_stride
+from dem_reference._export import release_deck
 
 #: LAMMPS's message for a NaN position (as `run_deck` words it), the crash that is resumed.
 NAN = "LAMMPS run in.lammps failed (exit 1): ERROR on proc 0: Non-numeric atom coords - simulation unstable"
@@ -76,6 +77,9 @@ def test_a_crashed_impact_is_resumed_with_its_trajectory_and_audit_whole(
     (step,) = info["resumed_at"]
     assert step == straight["start"] > 0
     assert (imp.path / "attempt-1" / "in.lammps").read_text() == first
+    # The deck the bundle keeps is the one that ran from the release (the checkpointed
+    # rerun), not the resume, which reads checkpoints the finished stage no longer has.
+    assert release_deck(imp.path).read_text() == again
     assert not (imp.path / "ck.a").exists() and not (imp.path / "ck.b").exists()
 
     # The outputs are whole and in step order: one row per output interval, the
