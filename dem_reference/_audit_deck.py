@@ -307,7 +307,7 @@ def _audit_read(
         ln for ln in (path / "contacts_start.txt").read_text().splitlines() if ln.startswith("ITEM: ENTRIES")
     )
     return judge(
-        basis=TANGENTIAL_BASIS if "c_pdist[3]" in entries else "sampled",
+        basis=TANGENTIAL_BASIS if len(entries.split()) >= 7 else "sampled",  # ITEM: ENTRIES + 5 columns
         overlap_bound=bound,
         energy_gain=energy_gain(energy, release_energy),
         contacts_kept=len(after) / len(before) if before else None,

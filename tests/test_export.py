@@ -44,7 +44,7 @@ def _bundle_unchanged():
 
 
 def _local_dump(step: int, rows: list[str]) -> str:
-    """A LAMMPS `dump local` snapshot (ids, distance, force per row)."""
+    """A LAMMPS `dump local` snapshot (ids, distance, normal and tangential force per row)."""
     box = ["ITEM: BOX BOUNDS pp pp pp", "0 0.04", "0 0.3", "-1e-3 1e-3"]
     head = [
         "ITEM: TIMESTEP",
@@ -52,7 +52,7 @@ def _local_dump(step: int, rows: list[str]) -> str:
         "ITEM: NUMBER OF ENTRIES",
         str(len(rows)),
         *box,
-        "ITEM: ENTRIES c1 c2 c3 c4",
+        "ITEM: ENTRIES c1 c2 c3 c4 c5",
     ]
     return "\n".join([*head, *rows]) + "\n"
 
@@ -65,7 +65,7 @@ def _fake_outputs(deck: Path, salt: float) -> None:
     folder = deck.parent
     h = int(hashlib.sha256(text.encode()).hexdigest()[:8], 16) / 16**8  # a number per deck
     (folder / "in.log").write_text("Step Temp\n100 0\n")
-    touching = [f"{i} {i + 1} {2 * BED.r_max * 0.999:.17g} 0.5" for i in range(1, 40)]
+    touching = [f"{i} {i + 1} {2 * BED.r_max * 0.999:.17g} 0.5 0.1" for i in range(1, 40)]
     if "contacts_start.txt" in text:  # the audit's (and the arms diagnostics') records
         (folder / "contacts_start.txt").write_text(_local_dump(0, touching))
         (folder / "contacts_end.txt").write_text(_local_dump(400, touching[:-5]))
