@@ -304,9 +304,10 @@ def missing_section(ref: dict, out: Path) -> list[str]:
     if failed:
         md += ["", "Runs that ran and failed (listed as failed, never as outcomes):", ""]
         md += [f"- {m}" for m in failed]
-    if any("Non-numeric atom coords" in m and "bennu" in m for m in failed):
+    restarted = _resumed_lines(ref)
+    if restarted or any("Non-numeric atom coords" in m and "bennu" in m for m in failed):
         md += ["", _MINDLIN_SINGULARITY]
-    return md + _resumed_lines(ref)
+    return md + restarted
 
 
 def _resumed_lines(ref: dict) -> list[str]:
@@ -315,10 +316,11 @@ def _resumed_lines(ref: dict) -> list[str]:
         return []
     return [
         "",
-        "Runs resumed from a checkpoint after a `Non-numeric atom coords` crash (the stage reruns itself "
-        "with checkpoints, then resumes from the newest; column `resumed` of the runs tables):",
+        "Runs restarted after a `Non-numeric atom coords` crash (the stage reruns itself with checkpoints, "
+        "then resumes from the newest on a further crash; column `resumed` of the runs tables counts the "
+        "restarts):",
         "",
-        *(f"- {r.table} {r.run_id}: {r.resumed} resume(s)" for r in resumed.itertuples()),
+        *(f"- {r.table} {r.run_id}: {r.resumed} restart(s)" for r in resumed.itertuples()),
     ]
 
 

@@ -239,7 +239,7 @@ UNITS: dict[str, str] = {
     "steps": "-",
     "rows": "- (record rows of the stage)",
     "wall_s": "s",
-    "resumed": "- (times the run was resumed from a checkpoint after a Non-numeric atom coords crash)",
+    "resumed": "- (times the run was restarted after a Non-numeric atom coords crash: its rerun with checkpoints, then each resume from one)",
     # trajectories
     "t": "s",
     "x": "m",
@@ -428,7 +428,8 @@ def impact_record(st: Stage) -> dict:
         "deck": i["deck_version"],
         # Resumes from a checkpoint after a crash on LAMMPS's Mindlin singularity
         # (`dem_reference._impact.RESUMABLE_ERROR`); none before they existed.
-        "resumed": len(i.get("resumed_at", ())),
+        # The checkpointed rerun counts as one restart, each resume from a checkpoint one more.
+        "resumed": max(0, int(i.get("attempts", 1)) - 1),
     }
     return {**row, **audit_fields(i, row, "impact")}
 

@@ -154,8 +154,12 @@ def test_a_bennu_crash_is_explained_beside_its_failed_run(ref, tmp_path):
     )
     assert f"- {crash}" in md and "8 G_eff a" in md and "mindlin/force" in md
     other = crash.replace("Non-numeric atom coords", "Lost atoms")
+    unrestarted = ref["impact_runs"].assign(resumed=0)  # the paragraph also explains restarts
     md = "\n".join(
-        missing_section({**ref, "provenance": {**ref["provenance"], "missing": [other]}}, tmp_path)
+        missing_section(
+            {**ref, "impact_runs": unrestarted, "provenance": {**ref["provenance"], "missing": [other]}},
+            tmp_path,
+        )
     )
     assert f"- {other}" in md and "8 G_eff a" not in md
 
@@ -164,12 +168,16 @@ def test_the_report_lists_the_runs_resumed_after_a_crash(ref, tmp_path):
     from analysis.dem_report import missing_section, resumed_runs
 
     runs = ref["impact_runs"]
-    # The bundle's tables were exported before the column: no run counts as resumed.
-    assert len(resumed_runs(ref)) == 0
+    # In the bundle, the Bennu impact at the paper's stiffness was restarted once (its rerun
+    # with checkpoints after the Mindlin singularity); tables exported before the column
+    # count 0.
+    assert resumed_runs(ref).to_dict("records") == [
+        {"table": "impact_runs", "run_id": "impact-08aae07db6fef2b0", "resumed": 1}
+    ]
     marked = runs.assign(resumed=[2] + [0] * (len(runs) - 1))
     got = resumed_runs({**ref, "impact_runs": marked})
     assert got.to_dict("records") == [
         {"table": "impact_runs", "run_id": runs["run_id"].iloc[0], "resumed": 2}
     ]
     md = "\n".join(missing_section({**ref, "impact_runs": marked}, tmp_path))
-    assert f"- impact_runs {runs['run_id'].iloc[0]}: 2 resume(s)" in md
+    assert f"- impact_runs {runs['run_id'].iloc[0]}: 2 restart(s)" in md and "8 G_eff a" in md
