@@ -426,9 +426,8 @@ def impact_record(st: Stage) -> dict:
         "bed_rest_rms": i["bed_rest_rms"],
         "wall_s": i["wall_s"],
         "deck": i["deck_version"],
-        # Resumes from a checkpoint after a crash on LAMMPS's Mindlin singularity
-        # (`dem_reference._impact.RESUMABLE_ERROR`); none before they existed.
-        # The checkpointed rerun counts as one restart, each resume from a checkpoint one more.
+        # Restarts after a crash on LAMMPS's Mindlin singularity (`_impact.RESUMABLE_ERROR`):
+        # the checkpointed rerun counts one, each resume from a checkpoint one more.
         "resumed": max(0, int(i.get("attempts", 1)) - 1),
     }
     return {**row, **audit_fields(i, row, "impact")}
