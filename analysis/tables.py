@@ -30,13 +30,18 @@ TRAJECTORY_UNITS = {"t": "s", "x": "m", "z": "m", "phi": "rad", "u": "m/s", "w":
 #: The optional force-history columns of a trajectory table (`trajectory_frame(forces=True)`).
 FORCE_UNITS = {"fx": "N/m (force of the medium on the disc, per out-of-plane length)", "fz": "N/m"}
 
-SWEEP_UNITS = {
+#: Units of the case columns that open a sweep's and a draws run's table.
+_CASE_UNITS = {
     "g": "m/s^2",
     "gravity": "",
     "speed": "m/s",
     "froude": "-",
     "angle_deg": "deg",
     "cohesion": "Pa",
+}
+
+SWEEP_UNITS = {
+    **_CASE_UNITS,
     "gamma_s": "J/m^2 (paper tensile fit sigma(gamma_s) = cohesion)",
     "bond_c": "- (traction Bond number rho g a / c; inf: no cohesion)",
     "outcome": "",
@@ -275,12 +280,7 @@ PROB_OUTCOMES = ("full-stop", "roll-out", "ricochet")
 
 #: Units of `draws_frame` (`drft sweep --draws`).
 DRAWS_UNITS = {
-    "g": "m/s^2",
-    "gravity": "",
-    "speed": "m/s",
-    "froude": "-",
-    "angle_deg": "deg",
-    "cohesion": "Pa",
+    **_CASE_UNITS,
     "outcome": "- (the nominal medium's outcome)",
     "n_draws": "- (parameter draws)",
     **{f"p_{o}": f"- (fraction of the draws giving {o})" for o in drft.OUTCOMES},
