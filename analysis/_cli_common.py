@@ -75,6 +75,7 @@ MEDIUM_FLAGS = {
     "pull_off": "--pull-off",
     "surface_rise": "--surface-rise",
     "drag_depth": "--drag-depth",
+    "static_weakening": "--static-weakening",
     "bulk_density": "--bulk-density",
     "cohesion_mc": "--mc-cohesion",
     "escape_apex": "--escape-apex",
@@ -342,8 +343,16 @@ def medium_args(p: argparse.ArgumentParser) -> None:
         "--drag-depth",
         type=float,
         default=None,
-        help="model form: the inertial drag of an element at depth d grows as (1 + this [-] x d / a), "
-        "a the radius (default: none, the paper's depth-independent lambda)",
+        help="model form: the inertial drag of an element at depth d is (lam + this [-] x d / a) "
+        "rho_c (v.n)^2, a the radius (default: none, the paper's depth-independent lambda)",
+    )
+    p.add_argument(
+        "--static-weakening",
+        type=float,
+        default=None,
+        help="model form: the quasi-static traction of an element moving at speed |v| is multiplied by "
+        "exp(-this [-] x |v| / sqrt(g a)), a the radius: the full bearing at rest (default: none, the "
+        "paper's rate-independent alpha)",
     )
     p.add_argument(
         "--mc-cohesion",

@@ -127,7 +127,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         help=f"held-out skill of these models ({', '.join(MODEL_FORMS)}): each fitted on the train split of "
         "--holdout (default none: every hold-out) and scored with the paper's coefficients on both splits; "
         "--out is then the folder of drft_skill.csv, drft_skill_fits.csv and drft_prob.csv "
-        "(drft reproduce's tables, which score fit alone)",
+        "(drft reproduce's tables, which score fit and deep-pull)",
     )
     dm.add_argument(
         "--out",

@@ -512,7 +512,10 @@ _INTERRUPTED = {
     "map": "nothing was written (the figure and tables are put in place together at the end)",
     "contours": "nothing was written (the figures and tables are put in place together at the end)",
     "reproduce": "files already written are complete; the others and report.md were not written",
-    "dem": "stages that finished are kept in the stage cache (rerun to resume); nothing was exported",
+    "dem": (
+        "stages that finished are kept in the stage cache, stopped long impacts at their last checkpoint "
+        "(rerun the same command to continue); nothing was exported"
+    ),
 }
 
 

@@ -646,6 +646,10 @@ def outcome_tests(obs: pd.DataFrame, pool: dict[str, tuple[str, ...]] | None = N
     twin's, over the usable pairs) against the null arm's in the same series, gravity and
     Bond case: counts, fractions with 95 % Wilson intervals, and Fisher's exact two-sided
     p. `same_runs_as` as in `paired_differences`."""
+    # Only what is counted: the flips' outcome columns and the observables would be carried
+    # through every merge and group (`verdict_flips` calls this once per threshold move).
+    keep = ("series", "arm", "gravity", "bennu_gamma_s", "location", "run_id", "failed", "outcome")
+    obs = obs[[c for c in keep if c in obs.columns]]
     pairs = _pairs(obs, POOLS if pool is None else pool)
     pairs = pairs[pairs["usable"]]
     rows, keys = [], []

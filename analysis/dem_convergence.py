@@ -19,13 +19,28 @@ import pandas as pd
 
 from .dem_arms import OBSERVABLES
 
-__all__ = ["CONVERGENCE_SERIES", "step_convergence"]
+__all__ = [
+    "CONVERGENCE_SERIES",
+    "FLOOR_SERIES",
+    "convergence_markdown",
+    "convergence_summary",
+    "planned_cells",
+    "step_convergence",
+]
 
 #: Convergence series of the arms experiment and what they vary, in words.
 CONVERGENCE_SERIES = {
     "dt2": "time step halved (impacts at dt / 2 on the main series' beds)",
     "big": "the paper's 6900-grain bed (2.4 times the width and depth)",
 }
+
+#: What a convergence series' differences are judged against. A series on the main beds
+#: (dt2) against the chaos floor of the A0 twins; a series on a bed poured anew (big) against
+#: another pour of the main bed's size (seed2 against main), since a new pour moves every
+#: impact whatever its size: None is the twins.
+FLOOR_SERIES: dict[str, str | None] = {"dt2": None, "big": "seed2"}
+
+_COMPARED = ("depth", "distance")
 
 _KEY = ["arm", "gravity", "bennu_gamma_s", "location"]
 
@@ -108,3 +123,143 @@ def step_convergence(obs: pd.DataFrame, series: str = "dt2", reference: str = "m
             }
         )
     return pd.DataFrame(rows)
+
+
+def planned_cells() -> dict[str, list[tuple[str, str, float]]]:
+    """The cells each convergence series' plan holds (`dem_reference.ARM_PLANS`): its Earth
+    member per Bond case, then its cells, as (arm, gravity, bennu_gamma_s [J/m^2])."""
+    import dem_reference as dem
+
+    out = {}
+    for p in dem.ARM_PLANS:
+        if p.name in CONVERGENCE_SERIES:
+            gammas = sorted({c[2] for c in p.cells})
+            out[p.name] = [("earth", "earth", gb) for gb in gammas] + [tuple(c) for c in p.cells]
+    return out
+
+
+def _failed(obs: pd.DataFrame) -> pd.Series:
+    return obs["failed"].astype(bool) if "failed" in obs.columns else pd.Series(False, index=obs.index)
+
+
+def convergence_summary(
+    obs: pd.DataFrame, planned: dict[str, list[tuple[str, str, float]]] | None = None
+) -> pd.DataFrame:
+    """Every convergence series that `obs` holds (and every planned cell it lacks), one row
+    per cell: the paired differences in depth and distance and the outcomes changed, each
+    beside its floor (`FLOOR_SERIES`: the A0 twins, or another pour of the main bed's size).
+
+    Arguments:
+        obs: per-impact observables of the arms (`analysis.dem_arms.arm_observables`), with
+            `failed`: failed runs are counted per cell, never compared.
+        planned: per series, the (arm, gravity, bennu_gamma_s [J/m^2]) cells its plan holds;
+            a planned cell without a sound pair gets a row with `n` 0.
+
+    Returns:
+        One row per (series, arm, gravity, bennu_gamma_s [J/m^2]): `n` (sound pairs),
+        `failed` (the series' runs of the cell that failed their audit), per observable of
+        depth and distance [a] `<obs>_mean` (mean of series - main), `<obs>` (largest
+        |series - main|) and `<obs>_floor` (the floor's largest |difference|), `changed`
+        (release points whose outcome differs) and `changed_floor` (the floor's fraction of
+        changed outcomes [-]), `floor_basis` (`twins` or the floor series' name), `floor_n`
+        (pairs behind the floor), `within` (depth, distance and outcomes all within their
+        floor; False for a cell not computed).
+    """
+    obs = obs if "series" in obs.columns else obs.assign(series="main")
+    bad = _failed(obs)
+    sound = obs[~bad]
+    key = ["arm", "gravity", "bennu_gamma_s"]
+    rows = []
+    for series in CONVERGENCE_SERIES:
+        here = obs[obs["series"] == series]
+        cells = {tuple(k) for k in here[key].itertuples(index=False)} | set((planned or {}).get(series, ()))
+        if not cells:
+            continue
+        long = step_convergence(sound, series=series)
+        basis = FLOOR_SERIES.get(series)
+        pour = step_convergence(sound, series=basis) if basis else pd.DataFrame()
+        for cell in sorted(cells, key=lambda c: (c[0] != "earth", c[2], c[1], c[0])):
+            row = {"series": series, **dict(zip(key, cell, strict=True))}
+            row["failed"] = int((bad & (obs["series"] == series) & _is(obs, cell)).sum())
+            mine = long[_is(long, cell)] if len(long) else long
+            ref = pour[_is(pour, cell)] if len(pour) else pour
+            use_pour = len(ref) > 0
+            floor_src = ref if use_pour else mine
+            row["floor_basis"] = basis if use_pour else "twins"
+            by = mine.set_index("observable") if len(mine) else pd.DataFrame()
+            fl = floor_src.set_index("observable") if len(floor_src) else pd.DataFrame()
+            row["n"] = int(by.loc["outcome_changed", "n"]) if "outcome_changed" in by.index else 0
+            within = row["n"] > 0
+            for col in _COMPARED:
+                have = col in by.index
+                row[f"{col}_mean"] = by.loc[col, "mean_difference"] if have else math.nan
+                row[col] = by.loc[col, "max_abs_difference"] if have else math.nan
+                f = col in fl.index
+                row[f"{col}_floor"] = (
+                    fl.loc[col, "max_abs_difference" if use_pour else "floor"] if f else math.nan
+                )
+                within = within and bool(row[col] <= row[f"{col}_floor"])
+            have = "outcome_changed" in by.index
+            row["changed"] = int(by.loc["outcome_changed", "max_abs_difference"]) if have else 0
+            f = "outcome_changed" in fl.index
+            row["changed_floor"] = (
+                fl.loc["outcome_changed", "mean_difference" if use_pour else "floor"] if f else math.nan
+            )
+            row["floor_n"] = int(fl.loc["outcome_changed", "n" if use_pour else "floor_n"]) if f else 0
+            within = within and bool(row["changed"] / max(row["n"], 1) <= row["changed_floor"] + 1e-12)
+            row["within"] = within
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _is(frame: pd.DataFrame, cell: tuple[str, str, float]) -> pd.Series:
+    arm, gravity, gb = cell
+    return (frame["arm"] == arm) & (frame["gravity"] == gravity) & np.isclose(frame["bennu_gamma_s"], gb)
+
+
+def _num(x: float, signed: bool = False) -> str:
+    """A difference in a for the table: two decimals, small values in exponent form."""
+    if not math.isfinite(x):
+        return "-"
+    if x != 0 and abs(x) < 0.005:
+        return f"{x:+.1e}" if signed else f"{x:.1e}"
+    return f"{x:+.2f}" if signed else f"{x:.2f}"
+
+
+def convergence_markdown(
+    obs: pd.DataFrame, planned: dict[str, list[tuple[str, str, float]]] | None = None
+) -> str:
+    """`convergence_summary` as a Markdown table and one generated sentence that reads it:
+    per observable the mean of series - main, then the largest |difference| with its floor
+    in brackets, in disc radii a; outcomes as changed of n with the floor's fraction."""
+    table = convergence_summary(obs, planned)
+    head = (
+        "| series | arm | gravity | Bo (Bennu gamma_s [J/m^2]) | n (failed) | depth [a]: mean, max (floor) "
+        "| distance [a]: mean, max (floor) | outcomes changed (floor fraction) | floor: basis, n | within |"
+    )
+    lines = [head, "|" + "---|" * 10]
+    for r in table.itertuples(index=False):
+        bond = "inf" if r.bennu_gamma_s == 0 else f"matched ({r.bennu_gamma_s:g})"
+        if r.n == 0:
+            lines.append(
+                f"| {r.series} | {r.arm} | {r.gravity} | {bond} | 0 ({r.failed}) | not computed | | | | |"
+            )
+            continue
+        lines.append(
+            f"| {r.series} | {r.arm} | {r.gravity} | {bond} | {r.n} ({r.failed}) | "
+            f"{_num(r.depth_mean, True)}, {_num(r.depth)} ({_num(r.depth_floor)}) | "
+            f"{_num(r.distance_mean, True)}, {_num(r.distance)} ({_num(r.distance_floor)}) | "
+            f"{r.changed} of {r.n} ({_num(r.changed_floor)}) | {r.floor_basis}, {r.floor_n} | "
+            f"{'yes' if r.within else 'no'} |"
+        )
+    done = table[table["n"] > 0]
+    missing = table[table["n"] == 0]
+    sentence = (
+        f"{int(done['within'].sum())} of {len(done)} computed cells lie within their floor in depth, distance "
+        f"and outcomes; {int(done['failed'].sum())} runs failed their audit"
+    )
+    if len(missing):
+        sentence += "; not computed: " + ", ".join(
+            f"{r.series} {r.arm} {r.gravity}" for r in missing.itertuples()
+        )
+    return "\n".join([*lines, "", sentence + "."])

@@ -14,7 +14,13 @@ import pandas as pd
 import dem_reference as dem
 
 from ._io import save_figure, write_csv
-from .dem_convergence import CONVERGENCE_SERIES, step_convergence
+from .dem_convergence import (
+    CONVERGENCE_SERIES,
+    FLOOR_SERIES,
+    convergence_markdown,
+    planned_cells,
+    step_convergence,
+)
 from .dem_figure import (
     EXPERIMENT_TEXT,
     dem_traj_cells,
@@ -161,6 +167,18 @@ def convergence_section(obs: pd.DataFrame, out: Path) -> list[str]:
     if obs is None or obs.empty or "series" not in obs:
         return md + ["No arms observables."]
     sound = obs[~obs.get("failed", pd.Series(False, index=obs.index)).astype(bool)]
+    if obs["series"].isin(list(CONVERGENCE_SERIES)).any():
+        md += [
+            "Every convergence series in one table (the README's), each planned cell with its runs that failed "
+            "their audit: per cell the mean of series - main, the largest |difference| with its floor in "
+            "brackets, and the outcomes changed beside the floor's fraction. `dt2` reruns the main beds and is "
+            "judged against the chaos floor of the A0 twins; `big` is a new pour, so it is judged against "
+            f"another pour of the main bed's size (`{FLOOR_SERIES['big']}` against main), which moves every "
+            "impact whatever the bed's size. The tables after it give every observable against the twins.",
+            "",
+            convergence_markdown(obs, planned_cells()),
+            "",
+        ]
     for series, text in CONVERGENCE_SERIES.items():
         if not (sound["series"] == series).any():
             md += [
@@ -317,8 +335,9 @@ def _resumed_lines(ref: dict) -> list[str]:
     return [
         "",
         "Runs restarted after a `Non-numeric atom coords` crash (the stage reruns itself with checkpoints, "
-        "then resumes from the newest on a further crash; column `resumed` of the runs tables counts the "
-        "restarts):",
+        "then resumes from the newest on a further crash) or after their process stopped (resumed from the "
+        "newest checkpoint; record `interrupted_at`); column `resumed` of the runs tables counts the "
+        "restarts:",
         "",
         *(f"- {r.table} {r.run_id}: {r.resumed} restart(s)" for r in resumed.itertuples()),
     ]

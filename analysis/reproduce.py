@@ -32,8 +32,9 @@ def reproduce(
 ) -> Path:
     """Compute the study, judge it and write the report folder `out`; returns the path of `report.md`.
 
-    `quick` (a few minutes on 2 cores): see `compute_study`. The full run takes 6 to 10
-    minutes. Both compare the bundled DEM maps with DRFT on the same grid.
+    `quick` (a few minutes on 2 cores): see `compute_study`. The full run takes 25 to 35
+    minutes on 2 cores, most of it the held-out skill's fits (`analysis.skill.REPRODUCE_MODELS`).
+    Both compare the bundled DEM maps with DRFT on the same grid.
 
     Raises:
         drft.ParameterError: `out` cannot be a folder written to (checked first), `fmt`

@@ -51,6 +51,7 @@ __all__ = [
     "fit_dem",
     "skill_table",
     "skill_study",
+    "REPRODUCE_MODELS",
     "write_skill",
     "skill_section",
     "PROB_COLUMNS",
@@ -68,10 +69,12 @@ BAND_Z = 1.959963984540054
 
 HOLDOUTS = ("locations", "cells", "moon-from-earth")
 
-#: Levenberg-Marquardt iterations of each fit: the paper's groups converge in about 35 on
-#: the bundle; the deep-drag form's four take 44-76 at Bo = inf and its Bond-matched fits do
-#: not converge in 80 (k_lam and q trade along a ridge: only k_lam q is determined).
-FIT_ITERATIONS = 80
+#: Levenberg-Marquardt iterations of each fit (a fit stops as soon as it converges): the
+#: paper's groups converge in about 35 on the bundle, the deep-weak form's five in 70-110 at
+#: Bo = inf (its k_alpha and k_weak trade along a ridge: a disc in motion feels only
+#: k_alpha exp(-k_weak |v|)). Written k_lam (1 + q d), the deep-drag form's k_lam and q
+#: traded the same way (only k_lam q was determined); k_lam + k_deep d makes each a group.
+FIT_ITERATIONS = 250
 
 #: The arms whose impacts are skill targets: the main series' Earth member and the paper's
 #: Moon (A4: the paper's E, damping and gravity protocol), at both of its Bond numbers.
@@ -95,8 +98,9 @@ SKILL_UNITS = {
     "holdout": "- (what is held out: locations, cells, moon-from-earth)",
     "split": "- (train: impacts the fit saw; held-out: the rest)",
     "model": "- (paper: the paper's default coefficients; fit: calibrated on the train split; "
-    "pull-off, surface-rise, deep-drag: the model forms, calibrated alike; deep-drag-static: deep-drag "
-    "with the paper's k_alpha)",
+    "pull-off, surface-rise, deep-drag, weak-static: the model forms, calibrated alike; deep-weak: "
+    "deep-drag and weak-static together; deep-drag-static, deep-weak-static: those with the paper's k_alpha; "
+    "deep-pull: deep-drag at Bo = inf with pull-off in cohesive beds)",
     "bond_dem": "- (DEM Bond number rho g a^2 / gamma_s; inf when cohesionless)",
     "n_impacts": "- (DEM impacts scored)",
     "outcome_agreement": "- (fraction of impacts whose DEM outcome DRFT gives)",
@@ -125,6 +129,8 @@ FIT_COLUMNS = [
     "k_rise_err",
     "k_deep",
     "k_deep_err",
+    "k_weak",
+    "k_weak_err",
     "rms",
     "n_ensembles",
     "n_impacts",
@@ -143,12 +149,16 @@ FIT_UNITS = {
     "k_lam_err": "- (standard error, Jacobian covariance)",
     "k_coh": "- (c / (pi rho_imp g a))",
     "k_coh_err": "- (standard error, Jacobian covariance; 0 when held fixed)",
-    "k_pull": "- (pull-off stress / (pi rho_imp g a); model pull-off, NaN for the others)",
+    "k_pull": "- (pull-off stress / (pi rho_imp g a); models pull-off, deep-pull, NaN for the others)",
     "k_pull_err": "- (standard error, Jacobian covariance; 0 when held fixed)",
     "k_rise": "- (chi, free-surface rise per depth and |v|^2 / (2 g a); model surface-rise, NaN for the others)",
     "k_rise_err": "- (standard error, Jacobian covariance; 0 when held fixed)",
-    "k_deep": "- (q, growth of the inertial drag per depth / a; model deep-drag, NaN for the others)",
+    "k_deep": "- (lambda_d rho_c / (pi rho_imp), inertial group gained per depth / a; models deep-drag, "
+    "deep-drag-static, deep-weak, deep-weak-static, deep-pull, NaN for the others)",
     "k_deep_err": "- (standard error, Jacobian covariance; 0 when held fixed)",
+    "k_weak": "- (b, rate weakening of the quasi-static traction, exp(-b |v| / sqrt(g a)); models "
+    "weak-static, deep-weak, deep-weak-static, NaN for the others)",
+    "k_weak_err": "- (standard error, Jacobian covariance; 0 when held fixed)",
     "rms": "a (objective's rms residual per coordinate)",
     "n_ensembles": "- (cells fitted)",
     "n_impacts": "- (DEM impacts fitted)",
@@ -354,8 +364,8 @@ def fit_models(
     cohesion adds one group), starting from the paper's cohesion at that Bo. A model form
     (`model`, a key of `MODEL_FORMS`) adds its group where it acts: the pull-off stress
     k_pull beside k_coh at a finite Bo (it is 0 in a cohesionless bed); the surface rise
-    k_rise or the drag's depth growth k_deep beside k_alpha and k_lam at Bo = inf (then
-    kept at the finite Bo); `MODEL_HELD` names paper groups a model keeps at the paper's value.
+    k_rise, the drag's depth slope k_deep or the bearing's rate weakening k_weak beside
+    k_alpha and k_lam at Bo = inf (then kept at the finite Bo); `MODEL_HELD` names paper groups a model keeps at the paper's value.
 
     `pad`: per Bond number, the (ensembles, members) the targets are padded to
     (`calibration.pad_targets`: fits of one size share one compilation). `base`: a
@@ -413,13 +423,20 @@ def fit_models(
 #: The calibrated models of the skill table (`model` column): `fit`, the paper's three
 #: groups; each model form with the start of the group it adds (`drft.Medium.pull_off`:
 #: k_pull a multiple of the paper's k_coh; `drft.Medium.surface_rise`: chi;
-#: `drft.Medium.drag_depth`: q, the drag doubled two radii down).
+#: `drft.Medium.drag_depth`: k_deep, about the paper's k_lam doubled two radii down;
+#: `drft.Medium.static_weakening`: b, the bearing e-folded at |v| = sqrt(g a)).
 MODEL_FORMS = {
     "fit": {},
     "pull-off": {"k_pull": 1.0},
     "surface-rise": {"k_rise": 0.5},
-    "deep-drag": {"k_deep": 0.5},
-    "deep-drag-static": {"k_deep": 0.5},
+    "deep-drag": {"k_deep": 0.1},
+    "deep-drag-static": {"k_deep": 0.1},
+    "weak-static": {"k_weak": 1.0},
+    "deep-weak": {"k_deep": 0.1, "k_weak": 1.0},
+    "deep-weak-static": {"k_deep": 0.1, "k_weak": 1.0},
+    # The two forms that each beat the paper where they act: the depth slope at Bo = inf
+    # (k_pull held at 0 there), the pull-off stress in the cohesive cells.
+    "deep-pull": {"k_deep": 0.1, "k_pull": 1.0},
 }
 
 #: Paper groups a model holds at the paper's value. `deep-drag-static`: the quasi-static
@@ -427,7 +444,11 @@ MODEL_FORMS = {
 #: independently of impacts; fitted freely beside q (the bundle's locations train split) it
 #: falls 150-fold, the fits' 3 sqrt(a/g) never seeing the disc at rest, which then comes to
 #: rest buried, 2 a deeper than the paper's.
-MODEL_HELD = {"deep-drag-static": ("k_alpha",)}
+#: `deep-weak-static`: the same bearing at rest, weakened in motion by k_weak; with k_alpha
+#: free (deep-weak) the two trade along a ridge (log correlation 0.998 on the locations
+#: train split: a moving disc feels only k_alpha exp(-k_weak |v|)), which holding the
+#: static bearing at its plate-drag value removes.
+MODEL_HELD = {"deep-drag-static": ("k_alpha",), "deep-weak-static": ("k_alpha",)}
 
 #: The form groups that act only in a cohesive bed (their model reuses `fit`'s Bo = inf fit).
 _COHESIVE_GROUPS = ("k_pull",)
@@ -501,7 +522,8 @@ def skill_table(
     Returns:
         (skill, fits, prob): tables with `SKILL_COLUMNS`, `FIT_COLUMNS` and `PROB_COLUMNS`
         (outcome probabilities of every held-out cell: the paper's and the fitted groups,
-        and `n_draws` draws from the fit's covariance, `prob_map`). A fit that did not
+        and `n_draws` draws from the fit's covariance, `prob_map`; no draws for a fit with a group
+        the data do not identify, `MAX_LOG_SD`). A fit that did not
         converge keeps its row in `fits` (converged False, no coefficients) and its model
         is not scored.
     """
@@ -567,7 +589,11 @@ def skill_table(
                     for m in models:
                         if (m, bo) in fit_dicts:
                             probs.append(prob_map(grp, fitted[m, bo], holdout=hold, model=m))
-                            draws = draw_coefficients(fit_dicts[m, bo], n_draws, seed=0)
+                            try:
+                                draws = draw_coefficients(fit_dicts[m, bo], n_draws, seed=0)
+                            except drft.ParameterError as exc:
+                                log(f"  {hold} {m} Bo {bo:.3g}: no draws ({exc})")
+                                continue
                             probs.append(prob_map(grp, draws, holdout=hold, model=f"{m}-draws"))
     prob = pd.concat(probs, ignore_index=True) if probs else pd.DataFrame(columns=PROB_COLUMNS)
     return (
@@ -604,12 +630,20 @@ PROB_UNITS = {
 }
 
 
+#: The largest log standard deviation of a fitted group whose draws mean something (a
+#: factor of 100 at one sigma). Beyond it the data do not identify the group (a ridge
+#: such as k_alpha against k_weak, or a cohesion fitted to 0): its draws would span
+#: decades, overflow, and score a spread the fit never resolved.
+MAX_LOG_SD = math.log(100.0)
+
+
 def draw_coefficients(fit: dict, n: int, *, seed: int = 0) -> drft.Coefficients:
     """`n` groups drawn from a fit's uncertainty: log k normal with the fit's `cov_log`
     (`calibration.calibrate`), centred on the fitted k; fixed entries stay as fitted.
 
     Raises:
-        drft.ParameterError: n not an integer >= 1; the fit has no finite covariance.
+        drft.ParameterError: n not an integer >= 1; the fit has no finite covariance, or
+            a group's log standard deviation above `MAX_LOG_SD` (not identified).
     """
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise drft.ParameterError("n", n, "an integer >= 1")
@@ -617,6 +651,14 @@ def draw_coefficients(fit: dict, n: int, *, seed: int = 0) -> drft.Coefficients:
     cov = np.asarray(fit.get("cov_log", np.full((len(names),) * 2, np.nan)), dtype=float)
     if not np.all(np.isfinite(cov)):
         raise drft.ParameterError("fit", "no finite cov_log", "a converged calibrate() result")
+    sd = np.sqrt(np.diag(cov))
+    if np.any(sd > MAX_LOG_SD):
+        i = int(np.argmax(sd))
+        raise drft.ParameterError(
+            "fit",
+            f"log standard deviation of {names[i]} {sd[i]:.3g}",
+            f"<= {MAX_LOG_SD:.3g} (a factor of 100 at one sigma) for every group: this one is not identified",
+        )
     k = np.array([fit[nm] for nm in names], dtype=float)
     rng = np.random.default_rng(seed)
     z = rng.multivariate_normal(np.zeros(len(names)), cov, size=n, method="eigh")
@@ -676,12 +718,20 @@ def prob_map(members: pd.DataFrame, k: drft.Coefficients, *, holdout: str, model
     return pd.DataFrame(rows, columns=PROB_COLUMNS)
 
 
+#: The calibrated models `drft reproduce` scores: the paper's groups refitted, and the
+#: model that earns its place by held-out skill: the depth slope of the drag (what beats
+#: the paper on every Bo = inf hold-out; the rate weakening beside it adds nothing) with the pull-off stress (the
+#: only one that brings the cohesive cells' rms near 0.5 a); docs/model.md has the table.
+#: A form costs about 5 minutes over the three hold-outs on 2 cores.
+REPRODUCE_MODELS = ("fit", "deep-pull")
+
+
 def skill_study(ref: dict, *, quick: bool = False, log: Callable[[str], None] = print) -> tuple:
-    """`drft reproduce`'s hook: `skill_table(ref)` (three tables), or () when `quick` or when the
-    reference bundles neither maps nor arms (nothing to hold out)."""
+    """`drft reproduce`'s hook: `skill_table(ref, models=REPRODUCE_MODELS)` (three tables), or
+    () when `quick` or when the reference bundles neither maps nor arms (nothing to hold out)."""
     if quick or not (len(ref.get("map_runs", ())) or len(ref.get("arm_runs", ()))):
         return ()
-    return skill_table(ref, log=log)
+    return skill_table(ref, models=REPRODUCE_MODELS, log=log)
 
 
 def write_skill(skill: pd.DataFrame, fits: pd.DataFrame, prob: pd.DataFrame, out: Path) -> list[Path]:
@@ -746,7 +796,9 @@ def skill_section(study, out: Path, fmt: str = "png") -> list[str]:
         + ", ".join(sorted(set(skill["model"]), key=list(("paper", *MODEL_FORMS)).index))
         + ". The model forms' own held-out skill (one row per form, split and hold-out, the ceiling "
         "beside it) is `drft fit dem --forms " + " ".join(MODEL_FORMS) + " --out DIR`, which writes "
-        "these three tables for every form: each form is one more fit per hold-out, so this run keeps `fit`.",
+        "these three tables for every form; `drft reproduce` scores "
+        + " and ".join(REPRODUCE_MODELS)
+        + " (`analysis.skill.REPRODUCE_MODELS`: the refit and the form that earns its place held out).",
         "",
         "The fits (`drft_skill_fits.csv`; each names its ensembles, standard errors from the Jacobian "
         "covariance"

@@ -332,6 +332,7 @@ def contact_energy(
     overlaps: dict[int, float] | None = None,
     impactor: Collection[int] | None = None,
     g_eff: float | None = None,
+    impactor_gamma_s: float | None = None,
 ) -> dict[int, float]:
     """The energy held in the contacts of each snapshot of a LAMMPS local dump [J].
 
@@ -361,6 +362,10 @@ def contact_energy(
             are both grains (ids in `radii` other than the impactor's) [m].
         impactor: the impactor's atom ids (a rigid clump's members); None: the largest
             id in `radii`, the disc.
+        impactor_gamma_s: the surface energy density of the impactor-grain pairs [J/m^2];
+            None: `gamma_s` (0 for the cohesionless-impactor control, whose deck gives
+            those pairs Hertz without adhesion: booking DMT on them would show a spurious
+            rise as the disc leaves the bed).
 
     Returns:
         timestep -> energy [J].
@@ -390,7 +395,10 @@ def contact_energy(
             touch = delta > 0
             r_eff = ri[touch] * rj[touch] / (ri[touch] + rj[touch])
             dl = delta[touch]
-            u = (8.0 / 15.0) * e_star * np.sqrt(r_eff) * dl**2.5 - 4.0 * math.pi * gamma_s * r_eff * dl
+            body = np.array([int(ids.max())] if impactor is None else sorted(impactor))
+            grain = ~np.isin(i[touch], body) & ~np.isin(j[touch], body)
+            gamma = np.where(grain, gamma_s, gamma_s if impactor_gamma_s is None else impactor_gamma_s)
+            u = (8.0 / 15.0) * e_star * np.sqrt(r_eff) * dl**2.5 - 4.0 * math.pi * gamma * r_eff * dl
             if g_eff is not None and a.shape[1] >= 5:
                 u = u + a[touch, 4] ** 2 / (16.0 * g_eff * np.sqrt(r_eff * dl))
             # `newton off` lists a pair on both processors' sides at most once each:
@@ -399,8 +407,6 @@ def contact_energy(
             _, first = np.unique(key, return_index=True)
             out[step] = float(u[first].sum())
             if overlaps is not None:
-                body = np.array([int(ids.max())] if impactor is None else sorted(impactor))
-                grain = ~np.isin(i[touch], body) & ~np.isin(j[touch], body)
                 overlaps[step] = float(dl[grain].max()) if np.any(grain) else 0.0
         else:
             k += 1

@@ -8,6 +8,7 @@ these readers return.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -178,7 +179,15 @@ def _trim_table(path: Path, last: float) -> None:
         if top < step <= last:
             out.append(line)
             top = step
-    path.write_text("".join(f"{ln}\n" for ln in out))
+    _replace_text(path, "".join(f"{ln}\n" for ln in out))
+
+
+def _replace_text(path: Path, text: str) -> None:
+    """Write `path` whole or not at all (a temporary file renamed over it): a process
+    stopped while trimming its outputs leaves them as they were, never half written."""
+    tmp = path.with_name(f".{path.name}.trim")
+    tmp.write_text(text)
+    os.replace(tmp, path)
 
 
 def _trim_dump(path: Path, last: float) -> None:
@@ -193,7 +202,7 @@ def _trim_dump(path: Path, last: float) -> None:
         if top < step <= last:
             out.extend(lines[i:j])
             top = step
-    path.write_text("".join(f"{ln}\n" for ln in out))
+    _replace_text(path, "".join(f"{ln}\n" for ln in out))
 
 
 def _audit_trim(path: Path, last: float) -> None:
@@ -263,9 +272,12 @@ def _audit_read(
     release_energy: float,
     disc_radius: float,
     members: int = 1,
+    impactor_cohesion: bool = True,
 ) -> dict:
     """The audit of an impact (`dem_reference._audit.judge`, basis `TANGENTIAL_BASIS`); the
-    impactor is the `members` atoms after the grains, each of radius `disc_radius`."""
+    impactor is the `members` atoms after the grains, each of radius `disc_radius`;
+    `impactor_cohesion=False`: its pairs with the grains carry no DMT term (the
+    cohesionless-impactor control's deck)."""
     ids = set(grains["id"].astype(int))
     before = _contact_pairs(path / "contacts_start.txt", ids)
     after = _contact_pairs(path / "contacts_end.txt", ids)
@@ -278,21 +290,19 @@ def _audit_read(
     radii.update(dict.fromkeys(impactor, disc_radius))
     deepest: dict[int, float] = {}
     g_eff = bed.material.tangential_modulus
+    body = {
+        "impactor": None if members == 1 else impactor,
+        "impactor_gamma_s": gamma_s if impactor_cohesion else 0.0,
+    }
     held = contact_energy(
-        path / "pairs.dump",
-        radii,
-        bed.material.effective_modulus,
-        gamma_s,
-        deepest,
-        impactor=None if members == 1 else impactor,
-        g_eff=g_eff,
+        path / "pairs.dump", radii, bed.material.effective_modulus, gamma_s, deepest, g_eff=g_eff, **body
     )
     (path / "pairs.dump").unlink()  # tens of MB for a full bed; its sums are kept
     steps = series[:, 0].astype(int) if len(series) else np.zeros(0, int)
     u = np.array([held.get(int(k), 0.0) for k in steps])
     e_star = bed.material.effective_modulus
-    u0 = contact_energy(path / "contacts_start.txt", radii, e_star, gamma_s, g_eff=g_eff)
-    u1 = contact_energy(path / "contacts_end.txt", radii, e_star, gamma_s, g_eff=g_eff)
+    u0 = contact_energy(path / "contacts_start.txt", radii, e_star, gamma_s, g_eff=g_eff, **body)
+    u1 = contact_energy(path / "contacts_end.txt", radii, e_star, gamma_s, g_eff=g_eff, **body)
     np.savetxt(path / "energy_total.txt", np.column_stack([steps, series[:, 1] + u]) if len(series) else [])
     energy = np.concatenate(
         [

@@ -1,9 +1,16 @@
 """The stage cache: content-addressed checkpoints of the DEM pipeline that verify themselves.
 
 Each stage lives in `<cache>/<kind>-<key>/`, where the key hashes the stage's parameters,
-its parent's key and `DECK_VERSION`. A stage is built in a temporary folder and renamed into
-place only when complete, so a folder that exists was whole when written; an interrupted
-pipeline resumes at the first stage that does not exist. The cache root is
+its parent's key and `DECK_VERSION`. A stage is built in `.<kind>-<key>.tmp-run/` and
+renamed into place only when complete, so a folder that exists was whole when written; an
+interrupted pipeline resumes at the first stage that does not exist. The process building a
+stage holds an `fcntl.flock` on the build folder's `.lock` (LAMMPS inherits it): the lock
+dies with the last of them, so a build folder whose lock can be taken was left by a process
+that stopped (killed, machine stopped, Ctrl-C). Asked for again, such a stage continues
+there when its kind can (`resume=`: an impact from its newest checkpoint), else the folder
+is set aside and the stage built from scratch; a build folder whose lock is still held
+after `_BUSY_WAIT_S` is another process's run of the same stage, and the stage is refused
+(`DemError`). The cache root is
 `$DRFT_DEM_CACHE` or `~/.cache/drft/dem` (outside the work tree, so a later session can find
 it).
 
@@ -20,6 +27,7 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
+import fcntl
 import hashlib
 import json
 import math
@@ -53,6 +61,18 @@ Progress = Callable[[str, int, int], None]
 #: of a stage, or None to fail it (`_stage`).
 Rerun = Callable[[Path, DemError, int], "str | None"]
 
+#: `resume(folder)`: (the deck that continues the run a stopped process left in `folder`,
+#: the run's total steps, the step it continues from, the outputs there already trimmed to
+#: it), or None when nothing there can be continued (`_stage`).
+Resume = Callable[[Path], "tuple[str, int, int] | None"]
+
+#: The lock file of a build folder (`_claim`), never part of a finished stage.
+_LOCK = ".lock"
+
+#: Written into each kept `attempt-<n>/` folder: why that run stopped and, for a run a
+#: stopped process left, the step the next run continued from (strict JSON).
+_STOPPED = "stopped.json"
+
 _LOOKUP_ONLY = contextvars.ContextVar("drft_dem_lookup_only", default=False)
 
 
@@ -68,6 +88,16 @@ def _failed_reason(folder: Path) -> str | None:
         lines = []
     error = next((ln for ln in lines if "ERROR" in ln), lines[-1] if lines else "no error output")
     return f"failed: {error[:200]}"
+
+
+def _unfinished_reason(build: Path) -> str | None:
+    """Where a stage being built, or left by a process that stopped, has got to (None: no
+    build folder). A lookup does not take the folder's lock, so it cannot tell the two."""
+    if not build.is_dir():
+        return None
+    step = _last_step(build / "in.log")
+    at = "before its first step" if step is None else f"at step {step}"
+    return f"unfinished: running or stopped {at} in {build.name} (the command that started it continues it)"
 
 
 class StageMissing(LookupError):
@@ -275,7 +305,7 @@ def _checksums(folder: Path) -> dict[str, str]:
     return {
         p.relative_to(folder).as_posix(): file_sha256(p)
         for p in sorted(folder.rglob("*"))
-        if p.is_file() and p.name != "stage.json"
+        if p.is_file() and p.name not in ("stage.json", _LOCK)
     }
 
 
@@ -294,6 +324,137 @@ def _make_root(root: Path) -> None:
     root.mkdir(parents=True, exist_ok=True)
 
 
+def _busy(kind: str, key: str, folder: Path) -> DemError:
+    return DemError(
+        f"stage {kind}-{key} is being computed by another process (its build folder {folder} is "
+        f"locked, still after {_BUSY_WAIT_S:g} s); a stage runs once at a time: ask again when "
+        "it has finished"
+    )
+
+
+#: How long a claim waits for a held build lock before refusing the stage [s]: the
+#: LAMMPS of a process that has just died (a Dask worker killed, its task rescheduled at
+#: once) holds the lock until its parent-death signal has ended it, a moment later.
+_BUSY_WAIT_S = 10.0
+
+
+def _take_lock(folder: Path, kind: str, key: str) -> int | None:
+    """Take the build lock of `folder`, waiting at most `_BUSY_WAIT_S` for a process that
+    holds it to end: its file descriptor, or None when the folder is gone (or its lock
+    file is no longer this folder's: finished and renamed away meanwhile). A folder
+    without a lock file (deleted by hand: no process can own it) gets one, taken here; a
+    live process's folder always has its own.
+
+    Raises:
+        DemError: a live process holds the lock (it runs this stage now).
+    """
+    try:
+        fd = os.open(folder / _LOCK, os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError:
+        return None
+    end = time.monotonic() + _BUSY_WAIT_S
+    try:
+        while True:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                if time.monotonic() >= end:
+                    raise
+                time.sleep(0.1)
+        # Opened just before its owner renamed the finished folder away: a lock on a file
+        # that is no longer at this path guards nothing.
+        same = os.path.samestat(os.fstat(fd), os.stat(folder / _LOCK))
+    except BlockingIOError:
+        os.close(fd)
+        raise _busy(kind, key, folder) from None
+    except OSError:
+        same = False
+    except BaseException:
+        os.close(fd)
+        raise
+    if not same:
+        os.close(fd)
+        return None
+    return fd
+
+
+def _claim(root: Path, kind: str, key: str) -> tuple[Path, int, bool]:
+    """The build folder of stage `<kind>-<key>` (`.<kind>-<key>.tmp-run`), locked by this
+    process: (the folder, its lock's file descriptor, whether a stopped process left it).
+    A new one is made under another name with its lock taken, then renamed into place, so
+    a build folder never exists without its lock (a rename onto a folder holding one fails).
+
+    Raises:
+        DemError: another live process holds the build folder.
+        OSError: the cache cannot be written.
+    """
+    build = root / f".{kind}-{key}.tmp-run"
+    if build.is_dir():
+        fd = _take_lock(build, kind, key)
+        if fd is not None:
+            return build, fd, True
+    new = Path(tempfile.mkdtemp(prefix=f".{kind}-{key}.new-", dir=root))
+    fd = os.open(new / _LOCK, os.O_RDWR | os.O_CREAT, 0o644)
+    fcntl.flock(fd, fcntl.LOCK_EX)
+    try:
+        new.rename(build)
+    except OSError:
+        os.close(fd)
+        shutil.rmtree(new, ignore_errors=True)
+        raise _busy(kind, key, build) from None
+    return build, fd, False
+
+
+def _set_aside(folder: Path, why: str) -> Path:
+    """Rename a folder that does not count to `<its stage>.<why>-<8 hex>`, kept for inspection."""
+    stem = folder.name.rsplit(".", 1)[0]
+    aside = folder.with_name(f"{stem}.{why}-{uuid.uuid4().hex[:8]}")
+    folder.rename(aside)
+    return aside
+
+
+def _kept_attempts(folder: Path) -> tuple[list[str], list[int]]:
+    """Why each run kept in `attempt-<n>/` of a build folder stopped, in order, and the
+    steps the runs a stopped process left were continued from (`_STOPPED`)."""
+    errors: list[str] = []
+    continued: list[int] = []
+    n = 1
+    while (folder / f"attempt-{n}").is_dir():
+        try:
+            why = json.loads((folder / f"attempt-{n}" / _STOPPED).read_text())
+        except (OSError, ValueError):
+            why = {"error": _failed_reason(folder / f"attempt-{n}") or "unknown"}
+        errors.append(str(why.get("error")))
+        if why.get("continued_from") is not None:
+            continued.append(int(why["continued_from"]))
+        n += 1
+    return errors, continued
+
+
+def _run_seconds(folder: Path) -> float:
+    """The wall time of the runs a stopped process made in build folder `folder` [s]: for
+    each run (each `attempt-<n>/` and the last), from its deck's writing to its log's
+    last write (the process's own clock is gone with it)."""
+    total = 0.0
+    for run in [*folder.glob("attempt-*/"), folder]:
+        with contextlib.suppress(OSError):
+            total += max(0.0, (run / "in.log").stat().st_mtime - (run / "in.lammps").stat().st_mtime)
+    return total
+
+
+def _keep_attempt(folder: Path, deck: Path, number: int, why: dict) -> Path:
+    """Move run `number`'s deck, log and error output into `attempt-<number>/` with why it
+    stopped (`_STOPPED`)."""
+    kept = folder / f"attempt-{number}"
+    kept.mkdir()
+    for f in (deck, deck.with_suffix(".log"), deck.with_suffix(".stderr")):
+        if f.exists():
+            f.rename(kept / f.name)
+    (kept / _STOPPED).write_text(json.dumps(why, allow_nan=False))
+    return kept
+
+
 def _stage(
     kind: str,
     record: dict,
@@ -302,6 +463,7 @@ def _stage(
     root: Path | None,
     progress: Progress | None,
     rerun: Rerun | None = None,
+    resume: Resume | None = None,
 ) -> Stage:
     """Look the stage up in `root`, or build it: `build(folder)` writes its deck's inputs
     and returns (the deck, its step count), LAMMPS runs it, `finish(folder)` reads the
@@ -309,7 +471,20 @@ def _stage(
     the next deck to run in the same folder (None: the stage fails with that error); the
     failed attempt's deck, log and error output are kept in `attempt-<n>/`, and the record
     says how many runs it took (`attempts`) and why the earlier ones stopped
-    (`attempt_errors`)."""
+    (`attempt_errors`).
+
+    A build folder that a stopped process left (killed, machine stopped, Ctrl-C or SIGTERM:
+    its lock free) is continued when `resume(folder)` gives a deck, its step count and the
+    step it continues from: the stopped run counts as an attempt (`attempt_errors`: where
+    it stopped) and the record lists those steps (`interrupted_at`, with `resume` only);
+    `wall_s` adds the stopped runs' time (`_run_seconds`). Otherwise it is set aside
+    (`.<kind>-<key>.stopped-<hex>`) and the stage is built from scratch.
+
+    Raises:
+        DemError: the run failed; another process is running the same stage (its build
+            folder locked); the cache cannot be written.
+        StageMissing: under `lookup_only`, or for a stage of an earlier deck version.
+    """
     root = Path(root) if root is not None else cache_root()
     deck_version = _DECK.get() or D.DECK_VERSION
     record = {**as_record(record), "deck_version": deck_version}
@@ -327,7 +502,11 @@ def _stage(
         aside = root / f".{kind}-{key}.corrupt-{uuid.uuid4().hex[:8]}"
         final.rename(aside)
     if _LOOKUP_ONLY.get():
-        raise StageMissing(f"{kind}-{key}", _failed_reason(root / f".{kind}-{key}.failed"))
+        raise StageMissing(
+            f"{kind}-{key}",
+            _unfinished_reason(root / f".{kind}-{key}.tmp-run")
+            or _failed_reason(root / f".{kind}-{key}.failed"),
+        )
     if deck_version != D.DECK_VERSION:
         raise StageMissing(
             f"{kind}-{key}",
@@ -335,34 +514,68 @@ def _stage(
         )
     try:
         _make_root(root)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{kind}-{key}.tmp-", dir=root))
+        tmp, lock, stopped = _claim(root, kind, key)
     except OSError as exc:
         raise DemError(f"cannot write the DEM cache {root}: {exc.strerror or exc}") from None
-    deck_text, total = build(tmp)
+    if not stopped and final.is_dir():
+        # Finished by another process between the look-up above and the claim.
+        info, problem = check_stage(final, record)
+        if problem is None:
+            shutil.rmtree(tmp, ignore_errors=True)
+            _unlock(lock)
+            return Stage(kind, key, final, info)
     deck = tmp / "in.lammps"
-    deck.write_text(deck_text)
     label = f"{kind} {key[:6]}"
     ranks = current_ranks()
     t0 = time.time()
     errors: list[str] = []
+    interrupted: list[int] = []
+    before = 0.0  # wall time of the runs a stopped process made here [s]
     try:
+        go_on = None
+        if stopped:
+            errors, interrupted = _kept_attempts(tmp)
+            before = _run_seconds(tmp)
+            reached = _last_step(deck.with_suffix(".log"))
+            if resume is not None:
+                try:
+                    go_on = resume(tmp)
+                except (KeyError, ValueError, IndexError, AttributeError, OSError):
+                    go_on = None  # an output the stopped run left unreadable: start again
+            if go_on is None:
+                # Nothing to continue from: the stage starts again in a fresh folder.
+                _set_aside(tmp, "stopped")
+                _unlock(lock)
+                tmp, lock = None, None  # a failure from here on concerns no folder of ours
+                try:
+                    tmp, lock, stopped = _claim(root, kind, key)
+                except OSError as exc:
+                    raise DemError(f"cannot write the DEM cache {root}: {exc.strerror or exc}") from None
+                deck = tmp / "in.lammps"
+                errors, interrupted, before = [], [], 0.0
+        if go_on is None:
+            deck_text, total = build(tmp)
+        else:
+            deck_text, total, step = go_on
+            at = "" if reached is None else f" at step {reached}"
+            errors.append(f"interrupted{at} (its process stopped); continued from step {step}")
+            _keep_attempt(tmp, deck, len(errors), {"error": errors[-1], "continued_from": step})
+            interrupted.append(step)
+        deck.write_text(deck_text)
         while True:
             try:
                 run_deck(
                     deck,
                     ranks=ranks,
                     progress=(lambda s: progress(label, s, total)) if progress else None,
+                    keep_fds=(lock,),
                 )
                 break
             except DemError as exc:
                 if rerun is None:
                     raise
                 errors.append(str(exc))
-                kept = tmp / f"attempt-{len(errors)}"
-                kept.mkdir()
-                for f in (deck, deck.with_suffix(".log"), deck.with_suffix(".stderr")):
-                    if f.exists():
-                        f.rename(kept / f.name)
+                kept = _keep_attempt(tmp, deck, len(errors), {"error": str(exc)})
                 try:
                     deck_text = rerun(tmp, exc, len(errors))
                 except (KeyError, ValueError, OSError) as why:
@@ -371,6 +584,7 @@ def _stage(
                     deck_text, exc = None, DemError(f"{exc} (no rerun: {type(why).__name__}: {why})")
                 if deck_text is None:
                     # The failed folder shows the last error where `_failed_reason` reads it.
+                    (kept / _STOPPED).unlink()
                     for f in list(kept.iterdir()):
                         f.rename(tmp / f.name)
                     kept.rmdir()
@@ -379,11 +593,13 @@ def _stage(
         results = finish(tmp)
         if rerun is not None:
             results = {**results, "attempts": len(errors) + 1, "attempt_errors": errors}
+        if resume is not None:
+            results = {**results, "interrupted_at": interrupted}
         info = {
             **record,
             "kind": kind,
             "key": key,
-            "wall_s": time.time() - t0,
+            "wall_s": time.time() - t0 + before,
             "steps": total,
             "steps_run": _last_step(tmp / "in.log"),
             "ranks": ranks,
@@ -396,20 +612,38 @@ def _stage(
         if stable_hash({k: info[k] for k in record}) != key:
             clash = sorted(set(results) & set(record))
             raise DemError(f"{kind} stage results overwrite its hashed parameters {clash}")
-    except BaseException:
+    except Exception:
         # Keep the failed folder for inspection under a name that never looks complete.
-        failed = root / f".{kind}-{key}.failed"
-        shutil.rmtree(failed, ignore_errors=True)
-        tmp.rename(failed)
+        if tmp is not None and tmp.is_dir():
+            failed = root / f".{kind}-{key}.failed"
+            shutil.rmtree(failed, ignore_errors=True)
+            tmp.rename(failed)
+        _unlock(lock)
         raise
-    (tmp / "stage.json").write_text(json.dumps(info, indent=2, allow_nan=False))
+    except BaseException:
+        # A stop (Ctrl-C, the command line's SIGTERM, SystemExit) is not a failure: the
+        # build folder stays for the next call to continue (`run_deck` has stopped LAMMPS).
+        _unlock(lock)
+        raise
     try:
-        tmp.rename(final)  # atomic; fails if a concurrent run finished the same stage first
-    except OSError:
-        info, problem = check_stage(final, record)
-        if problem is not None:
-            raise DemError(f"cannot store stage {kind}-{key} in {root} ({problem})") from None
-        shutil.rmtree(tmp, ignore_errors=True)
+        (tmp / "stage.json").write_text(json.dumps(info, indent=2, allow_nan=False))
+        try:
+            tmp.rename(final)  # atomic; fails if a concurrent run finished the same stage first
+        except OSError:
+            info, problem = check_stage(final, record)
+            if problem is not None:
+                raise DemError(f"cannot store stage {kind}-{key} in {root} ({problem})") from None
+            shutil.rmtree(tmp, ignore_errors=True)
+        else:
+            # Only now: a build folder without its lock file would be anyone's to set aside.
+            (final / _LOCK).unlink(missing_ok=True)
+    finally:
+        _unlock(lock)
     if progress:
         progress(label, total, total)
     return Stage(kind, key, final, info)
+
+
+def _unlock(fd: int | None) -> None:
+    if fd is not None:
+        os.close(fd)

@@ -5,7 +5,8 @@ bundle (and the cache) records (wall time x MPI ranks over steps run x grains), 
 each kind of bed stage the number of grain times t_g = sqrt(r_mean / g) it ran before its
 rest criterion let it stop. A missing stage is priced at its own time step: an impact by
 its planned length t_max sqrt(a/g) times the fraction measured impacts run before their
-rest or escape event, a bed stage by the grain times its kind measured, the paper's
+rest or escape event, a bed stage by the grain times its kind measured (at its own gravity
+where a stage of that kind ran there, else the kind's median over every gravity), the paper's
 fixed-seconds ramps by their schedule. A rigid pad's impact is priced as an impact whose
 atoms are the grains and the pad's member discs.
 """
@@ -53,13 +54,25 @@ class GrainStepCost:
         bed_grain_times: per bed kind, the median number of grain times a stage of that
             kind ran [t_g].
         n_impacts: how many impacts the model rests on.
+        bed_grain_times_at_g: the same per (bed kind, gravity to 4 digits), used where a
+            stage of that kind ran at that gravity: a stage at the paper's stiffness under
+            Bennu's gravity runs far fewer grain times than the kind's median (a cohesive
+            Bennu bed came to rest in 8 min where the kind's median priced 2 core-hours).
     """
 
-    def __init__(self, per_grain_step: float, impact_fraction: float, bed_grain_times: dict, n_impacts: int):
+    def __init__(
+        self,
+        per_grain_step: float,
+        impact_fraction: float,
+        bed_grain_times: dict,
+        n_impacts: int,
+        bed_grain_times_at_g: dict | None = None,
+    ):
         self.per_grain_step = per_grain_step
         self.impact_fraction = impact_fraction
         self.bed_grain_times = bed_grain_times
         self.n_impacts = n_impacts
+        self.bed_grain_times_at_g = bed_grain_times_at_g or {}
 
 
 def _read(data_dir: Path, name: str) -> pd.DataFrame:
@@ -99,6 +112,7 @@ def measure_cost(data_dir: Path = DATA_DIR, root: Path | None = None) -> GrainSt
     per = float(np.median(costs)) if costs else 1.0 / 3e6
     frac = float(np.clip(np.median(fractions), 0.0, 1.0)) if fractions else 1.0
     grain_times: dict[str, list[float]] = {}
+    at_g: dict[tuple[str, str], list[float]] = {}
     for name in ("beds.csv", "arms/arm_beds.csv"):
         df = _read(data_dir, name)
         if df.empty or not {"stage", "wall_s", "g"} <= set(df.columns):
@@ -111,9 +125,17 @@ def measure_cost(data_dir: Path = DATA_DIR, root: Path | None = None) -> GrainSt
             if r.stage in _FREE or not (dt > 0):
                 continue
             steps_run = r.wall_s * _BUNDLED[name] / (per * 1200)
-            grain_times.setdefault(r.stage, []).append(steps_run * dt / math.sqrt(1.2e-3 / r.g))
+            n_tg = steps_run * dt / math.sqrt(1.2e-3 / r.g)
+            grain_times.setdefault(r.stage, []).append(n_tg)
+            at_g.setdefault((r.stage, _g_key(r.g)), []).append(n_tg)
     beds = {k: float(np.median(v)) for k, v in grain_times.items()}
-    return GrainStepCost(per, frac, beds, len(costs))
+    beds_g = {k: float(np.median(v)) for k, v in at_g.items()}
+    return GrainStepCost(per, frac, beds, len(costs), beds_g)
+
+
+def _g_key(g: float) -> str:
+    """A gravity to 4 digits: the key of a bed kind's measured grain times at that gravity."""
+    return f"{g:.4g}"
 
 
 def _stage_g(call: StageCall) -> tuple[float, float]:
@@ -163,6 +185,10 @@ def _price(call: StageCall, model: GrainStepCost) -> tuple[float, str]:
         "add_cohesion": "cohesion",
         "relax_bed": "relax",
     }.get(kind)
+    if (stage_kind, _g_key(g)) in model.bed_grain_times_at_g:
+        n_tg = model.bed_grain_times_at_g[(stage_kind, _g_key(g))]
+        basis = f"{n_tg:.3g} t_g measured for {stage_kind} at g = {_g_key(g)} m/s^2"
+        return n_tg * t_g / dt * grains * model.per_grain_step, basis
     if stage_kind in model.bed_grain_times:
         n_tg = model.bed_grain_times[stage_kind]
         return n_tg * t_g / dt * grains * model.per_grain_step, f"{n_tg:.3g} t_g measured for {stage_kind}"

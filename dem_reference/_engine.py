@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import functools
 import importlib.metadata
 import os
 import re
@@ -88,13 +89,17 @@ def _prctl():
 _PRCTL = None
 
 
-def _die_with_parent() -> None:
+def _die_with_parent(parent: int | None = None) -> None:
     """In the child before exec: on Linux, ask for SIGTERM when the parent dies. A parent
     killed outright (SIGKILL, SIGTERM: no Python exception, so no `terminate` below) would
     otherwise leave LAMMPS running an orphan stage nobody will store (measured: a 12-minute
-    bed relaxation burning a core after its Dask driver was killed)."""
+    bed relaxation burning a core after its Dask driver was killed), holding its stage's
+    build lock (`_cache`). `parent`: the parent's pid; a parent that died before the
+    request (no signal comes then) ends the child here."""
     if _PRCTL is not None:
         _PRCTL(1, 15)  # PR_SET_PDEATHSIG, SIGTERM
+        if parent is not None and os.getppid() != parent:
+            os._exit(1)
 
 
 _STEP_LINE = re.compile(r"^\s*(\d+)\s")
@@ -106,6 +111,7 @@ def run_deck(
     ranks: int = 1,
     progress: Callable[[int], None] | None = None,
     poll_s: float = 1.0,
+    keep_fds: tuple[int, ...] = (),
 ) -> None:
     """Run a LAMMPS input file in a worker process, in the deck's folder.
 
@@ -114,6 +120,8 @@ def run_deck(
         ranks: MPI ranks (the deck itself sets `processors * 1 1`).
         progress: called with the latest thermo step read from the log.
         poll_s: how often the log is read for progress [s].
+        keep_fds: file descriptors the worker inherits (a stage's build lock, `_cache`:
+            held by LAMMPS too, it is released only when the last of them stops).
 
     Raises:
         DemError: LAMMPS stopped with an error; the message is LAMMPS's.
@@ -132,7 +140,13 @@ def run_deck(
     with open(err_path, "w") as err:
         _prctl()
         proc = subprocess.Popen(
-            cmd, cwd=deck.parent, stdout=subprocess.DEVNULL, stderr=err, env=env, preexec_fn=_die_with_parent
+            cmd,
+            cwd=deck.parent,
+            stdout=subprocess.DEVNULL,
+            stderr=err,
+            env=env,
+            preexec_fn=functools.partial(_die_with_parent, os.getpid()),
+            pass_fds=keep_fds,
         )
         try:
             while True:

@@ -50,6 +50,7 @@ from ._audit import AUDIT_COLUMNS, AUDIT_UNITS, audit_frame, audit_record
 from ._cache import Stage, StageMissing, cache_root, file_sha256, lookup_only
 from ._engine import DemError, lammps_version
 from ._graph import run_serial
+from ._impact import _run_decks, resumed_from
 from ._params import BedSpec, Protocol, as_record, similarity_groups
 
 __all__ = [
@@ -239,7 +240,7 @@ UNITS: dict[str, str] = {
     "steps": "-",
     "rows": "- (record rows of the stage)",
     "wall_s": "s",
-    "resumed": "- (times the run was restarted after a Non-numeric atom coords crash: its rerun with checkpoints, then each resume from one)",
+    "resumed": "- (times the run was restarted: after a Non-numeric atom coords crash, its rerun with checkpoints or a resume from one; after its process stopped, a resume from one)",
     # trajectories
     "t": "s",
     "x": "m",
@@ -332,10 +333,12 @@ COLUMN_UNITS = {
 
 def release_deck(folder: Path) -> Path:
     """The deck of a stage folder that ran from its start: `in.lammps`, or for an impact
-    resumed after a crash (`attempt-2/` kept), the checkpointed rerun's deck (the last deck
-    is then a resume, which reads checkpoints a finished stage no longer has)."""
-    rerun = folder / "attempt-2" / "in.lammps"
-    return rerun if rerun.exists() else folder / "in.lammps"
+    continued from a checkpoint (after a crash or a stop; its earlier runs kept in
+    `attempt-<n>/`), the last deck that ran from the release (a resume reads checkpoints
+    a finished stage no longer has): the checkpointed rerun after a crash of a first run
+    without checkpoints, the first run of an impact checkpointed from its start."""
+    from_release = [d for d in _run_decks(folder) if resumed_from(d) is None]
+    return from_release[-1] if from_release else folder / "in.lammps"
 
 
 def classifier_version() -> str:
@@ -426,8 +429,9 @@ def impact_record(st: Stage) -> dict:
         "bed_rest_rms": i["bed_rest_rms"],
         "wall_s": i["wall_s"],
         "deck": i["deck_version"],
-        # Restarts after a crash on LAMMPS's Mindlin singularity (`_impact.RESUMABLE_ERROR`):
-        # the checkpointed rerun counts one, each resume from a checkpoint one more.
+        # Restarts: after a crash on LAMMPS's Mindlin singularity (`_impact.RESUMABLE_ERROR`)
+        # the checkpointed rerun or a resume from a checkpoint, after a stopped process
+        # (`interrupted_at`) a resume; each counts one.
         "resumed": max(0, int(i.get("attempts", 1)) - 1),
     }
     return {**row, **audit_fields(i, row, "impact")}

@@ -124,14 +124,20 @@ def execute(
 
 def pin_deck(call: StageCall, deck: int | None, memo: dict | None = None) -> StageCall:
     """`call` and its ancestors keyed with deck version `deck` (shared ancestors stay shared
-    through `memo`)."""
+    through `memo`, keyed by each call's node id as given, and its ranks).
+
+    The memo is keyed by content, never by `id(call)`: a caller's calls may be freed once
+    pinned, and a new call at a freed address would be handed another call's pinned copy
+    (it happened: one plate drag got its sibling's speed, depending on the allocator)."""
     if deck is None:
         return call
     memo = {} if memo is None else memo
-    if id(call) not in memo:
+    # The ranks too: a node id holds them only where a `Numerics` argument does.
+    key = (call.node_id, call.ranks)
+    if key not in memo:
         parent = pin_deck(call.parent, deck, memo) if call.parent is not None else None
-        memo[id(call)] = StageCall(call.fn, parent, call.args, call.kwargs, deck, call.ranks)
-    return memo[id(call)]
+        memo[key] = StageCall(call.fn, parent, call.args, call.kwargs, deck, call.ranks)
+    return memo[key]
 
 
 def run_serial(

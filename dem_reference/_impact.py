@@ -32,7 +32,7 @@ from ._audit_deck import (
     _trim_table,
 )
 from ._beds import _bed_grains, _bed_record, _from_restart, local_surface
-from ._cache import Progress, Stage, _stage, current_ranks
+from ._cache import Progress, Stage, _kept_attempts, _stage, current_ranks
 from ._engine import DemError, run_deck
 from ._params import (
     BedSpec,
@@ -145,9 +145,16 @@ def run_impact(
     again in the same stage from the release, with a checkpoint every `CHECKPOINT_OUTPUTS`
     output intervals; on a further such crash it continues from the newest checkpoint
     (at most `MAX_RESUMES` times; a disc only, a pad is not resumed), its outputs trimmed
-    to the checkpoint's step and appended to. The first run's deck is the same as without
-    this. The record adds `attempts`, `attempt_errors` and `resumed_at` (the checkpoints'
-    steps); the failed runs' decks and logs are kept in `attempt-<n>/`.
+    to the checkpoint's step and appended to. An impact of at least
+    `CHECKPOINT_FROM_STEPS` steps (Bennu at the paper's stiffness) writes those checkpoints
+    from its first run (the deck a shorter impact reruns with), so a crash continues from
+    the newest one directly; a shorter impact's first deck, and a pad's, is the same as
+    without this. A run whose process stopped (killed, machine stopped, Ctrl-C) continues
+    from its newest checkpoint when the stage is asked for again (`_stage`'s `resume`);
+    without one, or when its deck is not the one this code writes, it starts again. The
+    record adds `attempts`, `attempt_errors`, `resumed_at` (the steps of the checkpoints
+    the run continued from after a crash) and `interrupted_at` (those it continued from
+    after a stop); the earlier runs' decks and logs are kept in `attempt-<n>/`.
 
     Raises:
         DemError: the bed failed the rest criterion (`bed_at_rest`), or the LAMMPS run
@@ -216,7 +223,7 @@ def run_impact(
             [
                 "# drft DEM stage: impact"
                 + ("" if shape is None else " (rigid pad)")
-                + ("" if resume is None else f", resumed at step {resume.step} from {resume.file}"),
+                + ("" if resume is None else f"{_RESUMED} {resume.step} from {resume.file}"),
                 head,
                 *(
                     _disc_lines(bed, a, x0, y0, u0, w0, n_disc, g, dt, surface, resume=again)
@@ -252,16 +259,22 @@ def run_impact(
             ]
         )
 
-    def build(path: Path) -> tuple[str, int]:
-        if shape is not None:
-            (path / "pad.rigid").write_text(_pad_infile(shape, bed, a, x0, y0, u0, w0))
-        return deck(), total
-
     # A checkpoint every few outputs, on a step where the audit has a force sample; the
     # running maxima a resume carries on (the audit's grain force, the diagnostics' disc force).
     checkpoint = math.lcm(CHECKPOINT_OUTPUTS * every, _audit_stride(numerics))
     maxima = ("gfmaxv", "fdiscv") if diagnostics else ("gfmaxv",)
+    # A run this long checkpoints from its first attempt: a stop or a crash costs at most
+    # `CHECKPOINT_OUTPUTS` outputs, not the run. Read here, at call time, from the step
+    # count alone: the same stage always gets the same deck.
+    # A pad is never resumed (`from_checkpoint`): its first deck stays the one it had.
+    from_start = shape is None and total >= CHECKPOINT_FROM_STEPS
     resumed_at: list[int] = []
+    continued: list[int] = []  # every checkpoint a run here continued from (crash or stop)
+
+    def build(path: Path) -> tuple[str, int]:
+        if shape is not None:
+            (path / "pad.rigid").write_text(_pad_infile(shape, bed, a, x0, y0, u0, w0))
+        return deck(checkpoint if from_start else None), total
 
     def trim(path: Path, last: float) -> None:
         """Every per-output file, whole and in step order up to step `last`."""
@@ -269,12 +282,57 @@ def run_impact(
         _trim_table(path / "avg.txt", last)
         _audit_trim(path, last)
 
+    def from_checkpoint(path: Path, used: set[int]) -> tuple[str, int] | None:
+        """The deck continuing from the newest checkpoint in `path` that no run started
+        from (`used`) and whose running maxima were recorded, with its step; the outputs
+        trimmed to that step. None: no such checkpoint, or a pad (its rigid body, whose
+        infile holds the release's centre and velocity, is not set up from a restart)."""
+        if shape is not None:
+            return None
+        used = set(used)
+        while (start := _newest_checkpoint(path, used)) is not None:
+            step, file = start
+            try:
+                prior = _checkpoint_maxima(path, step)
+            except KeyError:
+                used.add(step)  # stopped between the restart file and its maxima
+                continue
+            trim(path, step)
+            return deck(checkpoint, _Resume(file, step, prior)), step
+        return None
+
+    def resume(path: Path) -> tuple[str, int, int] | None:
+        """The deck continuing the run a stopped process left in `path` (`_stage`'s
+        `resume`), its step count and the checkpoint's step; None without a checkpoint.
+        The resumes that process made (its decks say where they started) count as this
+        process's: in the record, and against `MAX_RESUMES` and reuse."""
+        runs = _run_decks(path)
+        released = [d for d in runs if resumed_from(d) is None]
+        # Only a run of this very deck (the checkpointed one from the release): a folder
+        # left by other code under the same key (a generator changed without a deck
+        # version bump) or by a run without checkpoints starts again.
+        if not released or not _same_deck(released[-1].read_text(), deck(checkpoint)):
+            return None
+        starts = [s for d in runs if (s := resumed_from(d)) is not None]
+        crashes = list(starts)
+        for s in _kept_attempts(path)[1]:  # the steps resumed from after a stop
+            if s in crashes:
+                crashes.remove(s)
+        # Any checkpoint, the one the stopped run started from too: it was stopped, not
+        # crashed (a crash further on comes again and is resumed from another).
+        found = from_checkpoint(path, set())
+        if found is None:
+            return None  # the stage starts again: nothing of that process's counts
+        resumed_at[:] = crashes
+        continued[:] = [*starts, found[1]]
+        return found[0], total, found[1]
+
     def rerun(path: Path, error: DemError, attempt: int) -> str | None:
         """The next deck after failed run `attempt` (`_stage`'s `rerun`): None unless the
         run crashed on the Mindlin singularity (`RESUMABLE_ERROR`)."""
         if not _resumable(error):
             return None
-        if attempt == 1:
+        if attempt == 1 and not from_start:
             # Run again from the release with checkpoints: writing them reneighbours on
             # their steps, a perturbation at the level of rounding (measured: enough to
             # pass the step a Bennu run crashed at).
@@ -283,26 +341,25 @@ def run_impact(
                     f.unlink()
             build(path)
             return deck(checkpoint)
-        # The disc's deck only: a pad's rigid body (its infile's centre and velocity are
-        # the release's) is not set up from a restart here.
-        if shape is not None or len(resumed_at) >= MAX_RESUMES:
+        if len(resumed_at) >= MAX_RESUMES:
             return None
-        start = _newest_checkpoint(path, set(resumed_at))
-        if start is None:
+        # Never a checkpoint a run here started from: resumed at the same step on one
+        # rank, the run is the same and crashes again.
+        found = from_checkpoint(path, set(continued))
+        if found is None:
             return None
-        step, file = start
-        trim(path, step)
-        resumed_at.append(step)
-        return deck(checkpoint, _Resume(file, step, _checkpoint_maxima(path, step)))
+        resumed_at.append(found[1])
+        continued.append(found[1])
+        return found[0]
 
     def finish(path: Path) -> dict:
-        if resumed_at:
+        if continued:
             trim(path, math.inf)  # the step a resumed run wrote again (its checkpoint's) once
-        for name in _CHECKPOINTS:
-            (path / name).unlink(missing_ok=True)
         extra = _diagnostics_read(path, grains) if diagnostics else {}
         radius = a if shape is None else shape.member_radius(a)
-        audit = _audit_read(path, grains, bed, gamma_s, 0.5 * mass * (u0**2 + w0**2), radius, members)
+        audit = _audit_read(
+            path, grains, bed, gamma_s, 0.5 * mass * (u0**2 + w0**2), radius, members, spec.impactor_cohesion
+        )
         if shape is not None:
             extra["pad"] = _pad_read(path, shape, bed, a)
         snap = np.loadtxt(path / "snap.txt", ndmin=2, comments="#")
@@ -323,6 +380,9 @@ def run_impact(
         if not np.isfinite(traj.to_numpy()).all():
             raise DemError("impact trajectory contains non-finite values")
         traj.to_csv(path / "trajectory.csv", index=False, float_format="%.9g")
+        # Last: a process stopped before here leaves its checkpoints to continue from.
+        for name in _CHECKPOINTS:
+            (path / name).unlink(missing_ok=True)
         return {
             "dt": dt,
             "surface_height": surface,
@@ -359,7 +419,7 @@ def run_impact(
         record["shape"] = shape
     if diagnostics:
         record["diagnostics"] = DIAGNOSTICS_VERSION
-    return _stage("impact", record, build, finish, root, progress, rerun=rerun)
+    return _stage("impact", record, build, finish, root, progress, rerun=rerun, resume=resume)
 
 
 #: Version of the impact diagnostics (in the key of impacts that record them).
@@ -374,11 +434,56 @@ RESUMABLE_ERROR = "Non-numeric atom coords"
 #: checkpoints from the release); a further crash fails the stage with its error.
 MAX_RESUMES = 3
 
-#: Output intervals between checkpoints of a rerun impact.
+#: Output intervals between checkpoints of a checkpointed impact.
 CHECKPOINT_OUTPUTS = 10
+
+#: Impacts of at least this many steps write checkpoints from their first run, so that a
+#: stopped session (its processes killed) or a crash loses at most `CHECKPOINT_OUTPUTS`
+#: outputs: Bennu at the paper's stiffness (10.3e6 steps, about an hour on one core;
+#: twice that at half the step). Every Earth and Moon impact of the bundle is below it
+#: (at most 1.97e6 steps, 3.9e6 at half its step) and keeps the deck it had; of the
+#: reference plan and the arms, 18 impacts are above it (16 Bennu ones at 10.3e6 steps, and
+#: the cohesive (Bo 9.37e-5) Earth and Moon `L 0.0024` runs at 2.4e8, not computed), none of
+#: them a pad. A Bennu-class stage computed before this rule (the bundle's Bennu Bo = inf
+#: impact at 0.55, one attempt to its end) keeps the deck it ran, without checkpoints.
+CHECKPOINT_FROM_STEPS = 5_000_000
 
 #: The checkpoint files a rerun impact alternates between (`restart N a b`).
 _CHECKPOINTS = ("ck.a", "ck.b")
+
+
+#: What the first line of a resumed impact's deck says, before the step it starts from.
+_RESUMED = ", resumed at step"
+
+
+def resumed_from(deck: Path) -> int | None:
+    """The checkpoint step an impact deck continues from (its first line), or None for a
+    deck that runs from the release (or is unreadable)."""
+    try:
+        with open(deck) as f:
+            first = f.readline()
+    except OSError:
+        return None
+    _, found, rest = first.partition(_RESUMED)
+    return int(rest.split()[0]) if found else None
+
+
+def _run_decks(path: Path) -> list[Path]:
+    """The decks run in a stage folder, in order: `attempt-1/`, `attempt-2/`, ..., then
+    `in.lammps`."""
+    kept = sorted(path.glob("attempt-*/in.lammps"), key=lambda p: int(p.parent.name.split("-")[1]))
+    return [d for d in [*kept, path / "in.lammps"] if d.is_file()]
+
+
+def _same_deck(a: str, b: str) -> bool:
+    """Whether two impact decks are the same run: equal but for the MPI layout
+    (`processors`, how many ranks ran it) and where the parent's restart lies (a cache
+    moved or mounted elsewhere)."""
+
+    def lines(text: str) -> list[str]:
+        return [ln for ln in text.splitlines() if not ln.startswith(("processors ", "read_restart "))]
+
+    return lines(a) == lines(b)
 
 
 def _resumable(error: DemError) -> bool:

@@ -153,10 +153,10 @@ def _label(plan: MapPlan, gravity: str, v: float, angle: float, loc: float) -> s
 
 def map_calls(plans: Sequence[MapPlan] = MAP_PLANS) -> list[tuple[str, StageCall]]:
     """Every impact of the maps as a labelled `StageCall` (beds shared between plans)."""
-    graphs: dict[int, _Graph] = {}
+    graphs: dict[ReferencePlan, _Graph] = {}
     out = []
     for plan, gravity, v, angle, loc in _all_cases(plans):
-        r = graphs.setdefault(id(plan.reference), _Graph(plan.reference))
+        r = graphs.setdefault(plan.reference, _Graph(plan.reference))
         out.append((_label(plan, gravity, v, angle, loc), _impact_call(plan, r, gravity, v, angle, loc)))
     return out
 

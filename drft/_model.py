@@ -27,7 +27,7 @@ ALPHA_MODELS = ("li2013", "normal")
 
 #: The `Medium` fields of the optional model forms (None: the paper's model), in the order
 #: of their groups in `drft.FORM_GROUPS`.
-MEDIUM_FORMS = ("pull_off", "surface_rise", "drag_depth")
+MEDIUM_FORMS = ("pull_off", "surface_rise", "drag_depth", "static_weakening")
 
 
 def default_zeta(alpha_model: str) -> float:
@@ -167,10 +167,18 @@ class Medium(eqx.Module):
             chi p |v|^2 / (2 g a) above the bed [m], p the lowest point's depth [m], |v|
             the speed [m/s], a the radius (a shape's half-width) [m], chi = this [-],
             >= 0 (`drft.tractions`). None (default): the paper's fixed surface.
-        drag_depth: model form "deepening inertial drag": the inertial traction
-            lambda rho_c (v.n)^2 of an element at depth d [m] is multiplied by
-            (1 + q d / a), a the radius [m], q = this [-], >= 0 (`drft.tractions`). None
-            (default): the paper's depth-independent lambda.
+        drag_depth: model form "deepening inertial drag": an element at depth d [m] feels the
+            inertial traction (lam + drag_depth d / a) rho_c (v.n)^2, a the radius [m]: the
+            shape factor gained per radius of depth [-], >= 0 (`drft.tractions`; a slope of
+            its own, not a multiple of `lam`, so each is identified by a fit). None
+            (default) or 0: the paper's depth-independent lambda (0 runs the paper's
+            arithmetic itself, bit for bit).
+        static_weakening: model form "rate-weakened bearing": the quasi-static traction
+            alpha |z| of an element moving at speed |v_e| [m/s] is multiplied by
+            exp(-b |v_e| / sqrt(g a)), b = this [-], >= 0: 1 at rest, falling while the
+            element moves through the grains, over the speed scale sqrt(g a) / b
+            (`drft.tractions`). None (default) or 0: the paper's rate-independent alpha (0
+            runs the paper's arithmetic itself, bit for bit).
     """
 
     grain_density: float = GRAIN_DENSITY
@@ -182,6 +190,7 @@ class Medium(eqx.Module):
     pull_off: float | None = None
     surface_rise: float | None = None
     drag_depth: float | None = None
+    static_weakening: float | None = None
 
     def __check_init__(self):
         check_positive("grain_density", self.grain_density, "kg/m^3")

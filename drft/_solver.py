@@ -53,9 +53,9 @@ DT0 = 0.01
 class Coefficients(eqx.Module):
     """The dimensionless groups of one trajectory (arrays, so they can be vmapped).
 
-    The last three are the optional model forms (`Medium.pull_off`, `Medium.surface_rise`,
-    `Medium.drag_depth`); None (the default) is the paper's model, which then runs exactly
-    as without them.
+    The last four are the optional model forms (`Medium.pull_off`, `Medium.surface_rise`,
+    `Medium.drag_depth`, `Medium.static_weakening`); None (the default) is the paper's
+    model, which then runs exactly as without them.
 
     Attributes:
         k_alpha: zeta / (pi rho_imp g_E): quasi-static stiffness, gravity-independent
@@ -66,8 +66,11 @@ class Coefficients(eqx.Module):
             elements leaving the grains (n.v < 0); None: no pull-off.
         k_rise: chi [-], the rise of the effective free surface per unit of lowest-point
             depth and of kinetic energy |v|^2 / 2 [g a]; None: the free surface stays at z = 0.
-        k_deep: q [-], the growth of the inertial traction with an element's depth, the
-            factor (1 + q depth) with depth over a; None: lambda is depth-independent.
+        k_deep: lambda_d rho_c / (pi rho_imp) [-], the inertial group gained per radius of
+            depth: an element at depth d [a] feels (k_lam + k_deep d) (v.n)^2; None: lambda
+            is depth-independent.
+        k_weak: b [-], the rate weakening of the quasi-static traction: alpha |z| times
+            exp(-b |v_e|), |v_e| the element's speed [sqrt(g a)]; None: no weakening.
     """
 
     k_alpha: jax.Array
@@ -76,6 +79,7 @@ class Coefficients(eqx.Module):
     k_pull: jax.Array | None = None
     k_rise: jax.Array | None = None
     k_deep: jax.Array | None = None
+    k_weak: jax.Array | None = None
 
     @property
     def forms(self) -> tuple[str, ...]:
@@ -84,7 +88,7 @@ class Coefficients(eqx.Module):
 
 
 #: The optional groups of the model forms, in `Coefficients` order.
-FORM_GROUPS = ("k_pull", "k_rise", "k_deep")
+FORM_GROUPS = ("k_pull", "k_rise", "k_deep", "k_weak")
 
 
 def coefficients(impactor: Impactor, medium: Medium, g: float) -> Coefficients:
@@ -113,7 +117,13 @@ def coefficients(impactor: Impactor, medium: Medium, g: float) -> Coefficients:
         k_coh=jnp.asarray(k_coh),
         k_pull=None if medium.pull_off is None else jnp.asarray(medium.pull_off * k_coh),
         k_rise=None if medium.surface_rise is None else jnp.asarray(float(medium.surface_rise)),
-        k_deep=None if medium.drag_depth is None else jnp.asarray(float(medium.drag_depth)),
+        # A zero depth slope or weakening is the paper's model itself (no group): its
+        # arithmetic, not the form's at 0, which XLA fuses differently (a few ulp per
+        # traction, grown by the adaptive steps to ~1e-4 m along a trajectory).
+        k_deep=None
+        if not medium.drag_depth
+        else jnp.asarray(medium.drag_depth * medium.critical_density / (math.pi * rho)),
+        k_weak=None if not medium.static_weakening else jnp.asarray(float(medium.static_weakening)),
     )
 
 
@@ -247,9 +257,10 @@ def quasi_static_traction(cs, sn, vx, vz, depth, k: Coefficients, alpha_model: s
 def tractions(y, k: Coefficients, alpha_model: str | Callable, n_gauss: int, cohesion_depth: float = 0.0):
     """Net dimensionless force (Fx, Fz), torque, traction power and wetted length on the disc.
 
-    The paper's model (`k.k_pull`, `k.k_rise` and `k.k_deep` None): the quasi-static traction
-    alpha |z|, the inertial pressure k_lam (v.n)^2 and the cohesive pressure k_coh on the
-    wetted leading arc. Three optional model forms (`Coefficients`, set from `Medium`):
+    The paper's model (`k.k_pull`, `k.k_rise`, `k.k_deep` and `k.k_weak` None): the
+    quasi-static traction alpha |z|, the inertial pressure k_lam (v.n)^2 and the cohesive
+    pressure k_coh on the wetted leading arc. Four optional model forms (`Coefficients`,
+    set from `Medium`):
 
     - pull-off (`k_pull`): the submerged elements leaving the grains (n.v < 0, the wetted
       trailing arc, two more fixed quadrature pieces whose ends move continuously) are held
@@ -264,7 +275,9 @@ def tractions(y, k: Coefficients, alpha_model: str | Callable, n_gauss: int, coh
       was not at hand, so the form here is this description: a surface that moves with the
       disc's speed); it vanishes before contact (p = 0), so nothing acts in flight.
     - deepening inertial drag (`k_deep`): the inertial pressure of an element at depth d [a]
-      is k_lam (v.n)^2 (1 + q d). What motivates a depth and not a rate dependence: against
+      is (k_lam + k_deep d) (v.n)^2, a surface drag and a slope of its own (written as
+      k_lam (1 + q d), the bundle's fits only determined k_lam q: k_lam fell to 1e-4 - 7e-3
+      while q rose to 7e2 - 1e5 along the ridge). What motivates a depth and not a rate dependence: against
       the bundled DEM the paper's DRFT is too shallow at low Froude number and too deep at
       high (-0.5 a at Fr 3.7, +0.8 a at Fr 23.8), so no single lambda fits both ends; a
       drag rising faster than v^2 (a rate exponent) is not what granular impact data show
@@ -274,9 +287,19 @@ def tractions(y, k: Coefficients, alpha_model: str | Callable, n_gauss: int, coh
       intrusion a velocity dependence that crosses over to a depth dependence, the two not
       additive (Roth, Han & Jaeger 2021, arXiv:1910.10358; Roth et al., arXiv:1910.03173: the
       depth term follows the mass of flowing grains): the deeper the disc, the more grains
-      it sets moving. The factor is 1 at the surface, so the first touch is the paper's for
-      the same lambda (the bundle's fits make lambda small and q large: see `analysis.skill`).
-      (Those papers' abstracts were read, not their text.)
+      it sets moving. The slope adds nothing at the surface, so the first touch is the
+      paper's for the same lambda. (Those papers' abstracts were read, not their text.)
+    - rate-weakened bearing (`k_weak`): the quasi-static traction of an element moving at
+      speed |v_e| [sqrt(g a)] (its own velocity, spin included) is multiplied by
+      exp(-b |v_e|), b = k_weak: the full yield of the grains at rest, less of it while the
+      element shears them. Dense granular friction weakens with the shear rate in the
+      quasi-static regime (Kuwano, Ando & Hatano 2013, Geophys. Res. Lett. 40, 1295,
+      arXiv:1106.0101, experiments; DeGiuli & Wyart 2017, PNAS 114, 9284, arXiv:1704.00740:
+      velocity weakening from the flow's own mechanical noise; abstracts read, not their
+      text), and an impact agitates the bed it enters; those measured drops are tens of per
+      cent, so an exponential in the speed is this model's phenomenology, not theirs. The
+      speed scale is sqrt(g a) / b, so the Froude collapse holds; the bearing at rest (and
+      hence where a disc comes to rest) is the paper's alpha.
 
     Arguments:
         cohesion_depth: depth over which the cohesive traction ramps up linearly from 0 to
@@ -302,14 +325,21 @@ def tractions(y, k: Coefficients, alpha_model: str | Callable, n_gauss: int, coh
     vz = w + om * cs
     vn = jnp.maximum(u * cs + w * sn, 0.0)
     qx, qz = quasi_static_traction(cs, sn, vx, vz, depth, k, alpha_model, s)
+    if k.k_weak is not None:
+        # Double `where`: a finite gradient of the element's speed at rest.
+        v2 = vx * vx + vz * vz
+        speed = jnp.where(v2 > 0, jnp.sqrt(jnp.where(v2 > 0, v2, 1.0)), 0.0)
+        weak = jnp.exp(-k.k_weak * speed)
+        qx, qz = qx * weak, qz * weak
 
     def ramp(d):
         return 1.0 if cohesion_depth == 0 else jnp.minimum(d / cohesion_depth, 1.0)
 
     coh = k.k_coh if cohesion_depth == 0 else k.k_coh * ramp(depth)
-    inertial = k.k_lam * vn * vn
-    if k.k_deep is not None:
-        inertial = inertial * (1.0 + k.k_deep * depth)
+    if k.k_deep is None:
+        inertial = k.k_lam * vn * vn
+    else:
+        inertial = (k.k_lam + k.k_deep * depth) * vn * vn
     normal = inertial + coh
     fx_el = qx - normal * cs
     fz_el = qz - normal * sn

@@ -440,12 +440,13 @@ def sweep_convergence(
 SPREAD_PARAMETERS = {
     "zeta": ("k_alpha",),
     "lam": ("k_lam",),
-    "packing": ("k_lam",),
-    "grain_density": ("k_lam",),
+    "packing": ("k_lam", "k_deep"),
+    "grain_density": ("k_lam", "k_deep"),
     "cohesion": ("k_coh", "k_pull"),
     "pull_off": ("k_pull",),
     "surface_rise": ("k_rise",),
     "drag_depth": ("k_deep",),
+    "static_weakening": ("k_weak",),
 }
 
 
@@ -486,7 +487,10 @@ def _draw_factors(n_draws, spread, factors, medium: Medium, groups: tuple, seed)
         hit = [groups.index(q) for q in SPREAD_PARAMETERS[name] if q in groups]
         if name in MEDIUM_FORMS and not hit:
             raise ParameterError(
-                "medium_spread", f"{name}={rel}", f"{name} spread only with a medium that has {name} set"
+                "medium_spread",
+                f"{name}={rel}",
+                f"{name} spread only with a medium whose {name} is above 0 (at 0 the form is off: "
+                f"the paper's model, nothing to spread; this medium's {name}: {getattr(medium, name)})",
             )
         f = np.exp(rel * rng.standard_normal(n_draws))
         if name == "packing" and np.max(f) * medium.packing >= 1.0:

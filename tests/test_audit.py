@@ -140,6 +140,30 @@ def test_contact_energy_books_the_mindlin_spring_as_half_k_xi_squared(tmp_path):
     )
 
 
+def test_contact_energy_books_no_adhesion_on_a_cohesionless_impactor(tmp_path):
+    # The cohesionless-impactor control gives the disc-grain pairs Hertz without DMT: the
+    # audit books -4 pi gamma R delta on the grain pairs only. The disc (id 3, the largest)
+    # touches grain 2 at the same overlap as the grain pair 1-2.
+    mat = GrainMaterial()
+    r, a, delta, gamma = 1e-3, 7.5e-3, 2e-6, 0.5
+    dump = tmp_path / "pairs.dump"
+    _local_dump(dump, 3, [(1, 2, 2 * r - delta, 0.0), (2, 3, r + a - delta, 0.0)])
+    radii = {1: r, 2: r, 3: a}
+    e_star = mat.effective_modulus
+
+    def hertz(big_r):
+        return (8 / 15) * e_star * np.sqrt(big_r) * delta**2.5
+
+    def dmt(big_r):
+        return 4 * np.pi * gamma * big_r * delta
+
+    grains, disc = r / 2, r * a / (r + a)
+    both = hertz(grains) - dmt(grains) + hertz(disc) - dmt(disc)
+    assert dem.contact_energy(dump, radii, e_star, gamma)[3] == pytest.approx(both, rel=1e-12)
+    without = dem.contact_energy(dump, radii, e_star, gamma, impactor_gamma_s=0.0)[3]
+    assert without == pytest.approx(both + dmt(disc), rel=1e-12)
+
+
 @pytest.fixture(scope="module")
 def tiny_earth(tmp_path_factory, seeded_cache, tiny_earth_bed):
     root = seeded_cache(tmp_path_factory.mktemp("audit-cache"))

@@ -9,9 +9,9 @@ import drft
 from analysis.calibration import TargetTrajectory, calibrate, residuals
 
 
-@pytest.fixture(scope="module")
-def target():
-    imp, med = drft.Impactor(), drft.Medium(cohesion=20.0)
+def _simulated_target(med, n=40):
+    """The first `n` samples of drft.simulate's 35 deg, 3 m/s impact into `med` from contact,
+    as a fit target, with the coefficients that made it."""
     tr = drft.simulate(
         speed=3.0,
         angle_deg=35.0,
@@ -19,11 +19,15 @@ def target():
         start="contact",
         settings=drft.SolverSettings(n_save=401, t_max=20),
     )
-    n = 40
     tg = TargetTrajectory.from_table(
         tr.t[:n], tr.state[:n, 0], tr.state[:n, 1], tr.state[:n, 3], tr.state[:n, 4], radius=tr.radius, g=tr.g
     )
-    return tg, drft.coefficients(imp, med, tr.g)
+    return tg, drft.coefficients(drft.Impactor(), med, tr.g)
+
+
+@pytest.fixture(scope="module")
+def target():
+    return _simulated_target(drft.Medium(cohesion=20.0))
 
 
 @pytest.mark.slow
@@ -32,6 +36,8 @@ def test_gradient_matches_finite_differences(target):
     short = TargetTrajectory(tg.t[:12], tg.xz[:12], tg.y0)
     p = jnp.log(jnp.array([k.k_alpha, k.k_lam, k.k_coh])) + 0.1
 
+    # Jitted once: six finite-difference evaluations op by op cost 2.5 s each.
+    @jax.jit
     def loss(q):
         return jnp.sum(
             residuals(q, [short], settings=drft.SolverSettings(rtol=1e-12, atol=1e-14, max_steps=20000)) ** 2
@@ -87,29 +93,6 @@ def test_calibrate_rejects_bad_fixed_and_zero_start():
         calibrate([tg], drft.Coefficients(k.k_alpha, k.k_lam, 0.0))
 
 
-@pytest.mark.slow
-def test_fixed_zero_cohesion_recovers_a_cohesionless_trajectory():
-    imp, med = drft.Impactor(), drft.Medium()
-    tr = drft.simulate(
-        speed=3.0,
-        angle_deg=35.0,
-        medium=med,
-        start="contact",
-        settings=drft.SolverSettings(n_save=401, t_max=20),
-    )
-    n = 40
-    tg = TargetTrajectory.from_table(
-        tr.t[:n], tr.state[:n, 0], tr.state[:n, 1], tr.state[:n, 3], tr.state[:n, 4], radius=tr.radius, g=tr.g
-    )
-    k = drft.coefficients(imp, med, tr.g)
-    fit = calibrate(
-        [tg], drft.Coefficients(k.k_alpha * 1.4, k.k_lam * 0.7, 0.0), fixed=("k_coh",), max_iterations=40
-    )
-    assert fit["converged"] and fit["k_coh"] == 0.0
-    assert fit["k_alpha"] == pytest.approx(float(k.k_alpha), rel=1e-3)
-    assert fit["k_lam"] == pytest.approx(float(k.k_lam), rel=1e-3)
-
-
 @pytest.mark.slow  # compiles the fit's solve (5 CPU-seconds)
 def test_failed_solve_gives_the_failed_position_not_an_error():
     from analysis.calibration import FAILED_POSITION, positions
@@ -140,24 +123,31 @@ def test_from_table_takes_pandas_columns_with_any_index():
     assert float(tg.y0[3]) == pytest.approx(1.0 / np.sqrt(9.81 * 0.01))
 
 
-@pytest.mark.slow  # simulates the target and compiles the fit's solve (12 CPU-seconds)
+@pytest.mark.slow  # simulates two targets and compiles the fit's solve (15 CPU-seconds)
 def test_calibration_integrates_drfts_own_vector_field(target):
     """One vector field: the fit's positions at the true k are drft.simulate's trajectory."""
     from analysis.calibration import positions
 
     tg, k = target
     p = jnp.log(jnp.array([k.k_alpha, k.k_lam, k.k_coh]))
-    xz = positions(p, tg, settings=drft.SolverSettings(rtol=1e-10, atol=1e-12))
+    settings = drft.SolverSettings(rtol=1e-10, atol=1e-12)
+    xz = positions(p, tg, settings=settings)
     # The target is drft.simulate at rtol 1e-6: agreement to its accuracy, not to the fit's.
     assert float(jnp.max(jnp.abs(xz - tg.xz))) < 1e-4
+    # Cohesionless: the fit's field at log k_coh = -inf is drft.simulate's at cohesion 0 (the
+    # case a fit with k_coh held at 0 integrates; same shapes, so the compiled solve is reused).
+    dry, k0 = _simulated_target(drft.Medium(), n=len(tg.t))
+    xz = positions(jnp.log(jnp.array([k0.k_alpha, k0.k_lam, 0.0])), dry, settings=settings)
+    assert float(jnp.max(jnp.abs(xz - dry.xz))) < 1e-4
 
 
-@pytest.mark.slow  # compiles the Levenberg-Marquardt loop (over 60 s on a loaded 2-core machine)
 def test_max_steps_is_a_deprecated_alias_of_max_iterations(target):
+    # The alias sets the iteration limit: max_steps=0 is refused as max_iterations = 0,
+    # before any solve (no compiled loop needed).
     tg, k = target
     with pytest.warns(DeprecationWarning, match="max_iterations"):
-        fit = calibrate([tg], k, max_steps=1)
-    assert fit["iterations"] <= 1
+        with pytest.raises(drft.ParameterError, match=r"^max_iterations = 0 is invalid"):
+            calibrate([tg], k, max_steps=0)
 
 
 # ---------------------------------------------------------------- input checks (issue 23)
@@ -426,8 +416,9 @@ def test_dem_members_start_at_contact_on_the_surface():
 
 @pytest.mark.slow
 def test_ensemble_fit_recovers_the_groups_of_a_drft_ensemble():
-    """Members are DRFT at known groups, +- a symmetric offset: the mean is DRFT itself,
-    so the fit returns the groups, with a finite standard error from the member spread."""
+    """Members are cohesionless DRFT at known groups, +- a symmetric offset: the mean is
+    DRFT itself, so the fit with the cohesion held at zero returns the groups, with a
+    finite standard error from the member spread."""
     from analysis.calibration import EnsembleTargets, positions
 
     k = drft.coefficients(drft.Impactor(), drft.Medium(), 9.81)
@@ -447,7 +438,9 @@ def test_ensemble_fit_recovers_the_groups_of_a_drft_ensemble():
     assert fit["converged"]
     assert fit["k_alpha"] == pytest.approx(float(k.k_alpha), rel=1e-3)
     assert fit["k_lam"] == pytest.approx(float(k.k_lam), rel=1e-3)
-    assert 0 < fit["k_alpha_err"] < 0.5 * fit["k_alpha"] and fit["k_coh_err"] == 0.0
+    assert 0 < fit["k_alpha_err"] < 0.5 * fit["k_alpha"]
+    # A cohesionless ensemble with the cohesion held at zero: zero it stays, without error.
+    assert fit["k_coh"] == 0.0 and fit["k_coh_err"] == 0.0
     unconverged = calibrate(tg, k0, fixed=("k_coh",), max_iterations=1)
     assert not unconverged["converged"]
 
@@ -474,7 +467,8 @@ def _release_ensemble(truth, forms):
 @pytest.mark.slow  # compiles the four-group fit (45 CPU-seconds; 106 s at load 8 on 2 cores)
 def test_bootstrap_fits_the_model_form_groups_and_recovers_them_within_its_spread():
     """A pull-off ensemble: k_lam and the form's k_pull are fitted in every refit, both
-    land on the truth within their bootstrap spread, and fixed groups do not scatter."""
+    land on the truth within their bootstrap spread, fixed groups do not scatter, and the
+    fit of the whole ensemble recovers the pull-off stress."""
     from analysis.calibration import ENSEMBLE_SETTINGS, bootstrap
 
     truth = np.array([0.9, 0.25, 0.08, 0.05])  # k_alpha, k_lam, k_coh, k_pull
@@ -490,6 +484,12 @@ def test_bootstrap_fits_the_model_form_groups_and_recovers_them_within_its_sprea
         assert abs(out[name] - true) <= 2.0 * spread
     for name, start in (("k_alpha", truth[0]), ("k_coh", truth[2])):
         assert out[name] == pytest.approx(start, rel=1e-12) and out[f"{name}_boot"] == 0.0
+    # The whole ensemble (its mean is DRFT, its members symmetric about it): the fit lands on
+    # the truth itself, the pull-off stress included (the refits' compiled loop).
+    full = calibrate(tg, k0, fixed=("k_alpha", "k_coh"), settings=ENSEMBLE_SETTINGS)
+    assert full["converged"] and full["groups"] == out["groups"]
+    assert full["k_lam"] == pytest.approx(truth[1], rel=1e-3)
+    assert full["k_pull"] == pytest.approx(truth[3], rel=1e-3)
 
 
 def test_bootstrap_refuses_a_start_that_is_not_coefficients_before_solving():

@@ -97,12 +97,19 @@ def test_a_killed_worker_is_rescheduled(client, tmp_path):
 
 
 def test_two_requests_for_one_stage_leave_one_complete_stage(client, tmp_path):
+    # The stage is never run twice at once: a request while the other runs it is refused
+    # (its build folder locked), one after it finds the stage.
     root = tmp_path / "cache"
     a = StageCall(dem.settle_bed, None, (BED, NUM), {"g": 9.81})
     futures = [client.submit(run_serial, a, {}, root, key=f"twin-{i}", pure=False) for i in range(2)]
-    first, second = client.gather(futures)
-    assert first.key == second.key
-    assert [p.name for p in root.iterdir()] == [f"settle-{first.key}"]
+    distributed.wait(futures)
+    done = [f.result() for f in futures if f.status == "finished"]
+    refused = [f.exception() for f in futures if f.status == "error"]
+    assert done and len({s.key for s in done}) == 1
+    for e in refused:
+        assert isinstance(e, dem.DemError) and "being computed by another process" in str(e)
+        assert f".settle-{done[0].key}.tmp-run" in str(e)
+    assert [p.name for p in root.iterdir()] == [f"settle-{done[0].key}"]
 
 
 # dask-jobqueue's local scheduler leaves a socket for the garbage collector: not ours.

@@ -195,6 +195,25 @@ def test_plan_node_ids_are_the_committed_ones():
         assert changed == [], f"{plan}: {len(changed)} node ids changed, e.g. {changed[:3]}"
 
 
+def test_pinning_a_stream_of_calls_keeps_each_calls_own_arguments():
+    """`pin_deck` over calls that are freed once pinned (as `arm_tasks` pins a generator's):
+    each pinned call is its own call at the pinned deck, whatever addresses the allocator
+    hands out. Keyed by `id(call)`, a call born at a freed call's address got that call's
+    pinned copy: on CI one plate drag carried its sibling's speed."""
+    from dem_reference._graph import StageCall, pin_deck
+
+    def stage(x):
+        return x
+
+    parent = StageCall(stage, None, (0.0,), {})
+    memo: dict = {}
+    # One call at a time, none kept: CPython reuses the freed address at once.
+    pinned = [pin_deck(StageCall(stage, parent, (float(i),), {}), 5, memo).args for i in range(50)]
+    assert pinned == [(float(i),) for i in range(50)]
+    first = pin_deck(StageCall(stage, parent, (1.0,), {}), 5, memo)
+    assert first.deck == 5 and first.parent.deck == 5 and first.parent is pin_deck(parent, 5, memo)
+
+
 def test_a_plans_ranks_reach_its_decks_and_stay_out_of_the_stage_keys(capture, tmp_path):
     """The plan's `ranks` (not `Numerics`) set how its stages run: the executor gives them
     to LAMMPS (the deck's MPI layout), and a stage is the same stage on any count."""

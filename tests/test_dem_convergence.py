@@ -3,7 +3,7 @@
 import pandas as pd
 import pytest
 
-from analysis.dem_convergence import step_convergence
+from analysis.dem_convergence import convergence_markdown, convergence_summary, step_convergence
 
 
 def _row(series, arm, gravity, loc, depth, outcome="full-stop"):
@@ -16,12 +16,13 @@ def _row(series, arm, gravity, loc, depth, outcome="full-stop"):
         "depth": depth,
         "exit_speed": 0.1,
         "runout": 5.0,
+        "distance": 5.0,
         "contact_fraction": 0.9,
         "outcome": outcome,
     }
 
 
-def test_differences_are_judged_against_the_twins_spread():
+def _rows():
     locs = (0.05, 0.3, 0.55, 0.8)
     rows = []
     for k, loc in enumerate(locs):
@@ -32,7 +33,11 @@ def test_differences_are_judged_against_the_twins_spread():
         # Halving the step moves the Earth members by 0.1 a (within) and the A4 member by 0.3 a (not).
         rows.append(_row("dt2", "earth", "earth", loc, 0.5 - 0.1 * (k % 2)))
         rows.append(_row("dt2", "A4", "moon", loc, 0.6 + (0.3 if k == 0 else 0.0)))
-    table = step_convergence(pd.DataFrame(rows))
+    return pd.DataFrame(rows)
+
+
+def test_differences_are_judged_against_the_twins_spread():
+    table = step_convergence(_rows())
     depth = table[table["observable"] == "depth"].set_index("arm")
     assert depth.loc["earth", "floor"] == pytest.approx(0.15)
     assert depth.loc["earth", "max_abs_difference"] == pytest.approx(0.1)
@@ -42,3 +47,121 @@ def test_differences_are_judged_against_the_twins_spread():
     assert depth.loc["A4", "n"] == 4 and depth.loc["A4", "floor_n"] == 4
     out = table[table["observable"] == "outcome_changed"].set_index("arm")
     assert out.loc["earth", "floor"] == pytest.approx(0.25) and out.loc["earth", "within_floor"]
+
+
+def _cell(series, arm, gravity, depths, distances, outcomes, failed=()):
+    """Four release points of one cell: depth [a], distance [a], outcome, audit failed."""
+    return [
+        {
+            **_row(series, arm, gravity, loc, d, o),
+            "distance": x,
+            "failed": k in failed,
+        }
+        for k, (loc, d, x, o) in enumerate(
+            zip((0.05, 0.3, 0.55, 0.8), depths, distances, outcomes, strict=True)
+        )
+    ]
+
+
+FS = ("full-stop",) * 4
+
+
+def test_the_summary_judges_each_cell_on_depth_distance_and_outcomes_against_its_floor():
+    """One row per cell with step_convergence's numbers side by side; a cell is within its
+    floor only when depth, distance and outcomes all are; failed runs are counted, never
+    compared; a planned cell without runs is listed as not computed."""
+    rows = [
+        *_cell("main", "earth", "earth", (0.5,) * 4, (5.0,) * 4, FS),
+        # The twins: depth up to 0.2 a, distance up to 1 a apart, 1 of 4 outcomes changed.
+        *_cell("main", "A0", "moon", (0.5, 0.7, 0.5, 0.5), (5.0, 6.0, 5.0, 5.0), ("roll-out", *FS[1:])),
+        *_cell("main", "A4", "moon", (0.6,) * 4, (5.0,) * 4, FS),
+        *_cell("main", "A0", "bennu", (0.6,) * 4, (5.0,) * 4, FS),
+        # Within on all three (one failed run not compared).
+        *_cell("dt2", "earth", "earth", (0.45, 0.5, 0.6, 0.5), (5.5,) * 4, FS, failed=(3,)),
+        # Depth within, distance 1.5 a off: not within.
+        *_cell("dt2", "A4", "moon", (0.6,) * 4, (5.0, 6.5, 5.0, 5.0), FS),
+        # Depth and distance within, 2 of 4 outcomes changed against the twins' 1 of 4.
+        *_cell("dt2", "A0", "bennu", (0.6,) * 4, (5.0,) * 4, ("roll-out", "roll-out", *FS[2:])),
+    ]
+    obs = pd.DataFrame(rows)
+    planned = {"dt2": [("earth", "earth", 0.0), ("A0", "moon", 0.0)]}
+    summary = convergence_summary(obs, planned).set_index("arm")
+    # Earth first, then by Bond case, gravity and arm.
+    assert list(zip(summary.index, summary["gravity"], strict=True)) == [
+        ("earth", "earth"),
+        ("A0", "bennu"),
+        ("A0", "moon"),
+        ("A4", "moon"),
+    ]
+    assert set(summary["series"]) == {"dt2"} and len(summary) == 4
+    earth = summary.loc["earth"]
+    assert earth["n"] == 3 and earth["failed"] == 1 and earth["floor_basis"] == "twins"
+    assert earth["depth"] == pytest.approx(0.1) and earth["depth_floor"] == pytest.approx(0.2)
+    assert earth["distance_mean"] == pytest.approx(0.5) and earth["distance_floor"] == pytest.approx(1.0)
+    assert earth["changed"] == 0 and earth["changed_floor"] == pytest.approx(0.25) and earth["within"]
+    a4 = summary.loc["A4"]
+    assert a4["depth"] == 0.0 and a4["distance"] == pytest.approx(1.5) and not a4["within"]
+    by_gravity = summary.reset_index().set_index(["arm", "gravity"])
+    bennu = by_gravity.loc[("A0", "bennu")]
+    assert bennu["changed"] == 2 and bennu["depth"] <= bennu["depth_floor"] and not bennu["within"]
+    unrun = by_gravity.loc[("A0", "moon")]
+    assert unrun["n"] == 0 and not unrun["within"]
+    text = convergence_markdown(obs, planned)
+    lines = text.splitlines()
+    assert len(lines) == 2 + 4 + 2
+    assert (
+        "| dt2 | earth | earth | inf | 3 (1) | +0.02, 0.10 (0.20) | +0.50, 0.50 (1.00) | 0 of 3 (0.25) |"
+        in text
+    )
+    assert "| dt2 | A0 | moon | inf | 0 (0) | not computed |" in text
+    assert lines[-1] == (
+        "1 of 3 computed cells lie within their floor in depth, distance and outcomes; 1 runs failed their "
+        "audit; not computed: dt2 A0 moon."
+    )
+    # Without a convergence series or a plan, nothing to summarise.
+    assert convergence_summary(obs[obs["series"] == "main"]).empty
+
+
+def test_a_new_pour_is_judged_against_another_pour():
+    """`big` (a new, bigger bed) is judged against seed2 (another pour of the main bed's
+    size) where seed2 has the cell, else against the twins; a series whose cells lack their
+    main pair summarises without error."""
+    rows = [
+        *_cell("main", "earth", "earth", (0.5,) * 4, (5.0,) * 4, FS),
+        *_cell("main", "A0", "moon", (0.55,) * 4, (5.0,) * 4, FS),
+        *_cell("seed2", "earth", "earth", (0.9, 0.5, 0.5, 0.5), (8.0, 5.0, 5.0, 5.0), ("roll-out", *FS[1:])),
+        *_cell("big", "earth", "earth", (0.8, 0.5, 0.5, 0.5), (7.0, 5.0, 5.0, 5.0), FS),
+        *_cell("big", "A0", "moon", (0.8, 0.5, 0.5, 0.5), (7.0, 5.0, 5.0, 5.0), FS),
+    ]
+    summary = convergence_summary(pd.DataFrame(rows)).set_index("arm")
+    earth, moon = summary.loc["earth"], summary.loc["A0"]
+    assert earth["floor_basis"] == "seed2" and earth["depth_floor"] == pytest.approx(0.4)
+    assert earth["distance_floor"] == pytest.approx(3.0) and earth["changed_floor"] == pytest.approx(0.25)
+    assert earth["within"]
+    # seed2 has no A0 Moon member: the twins (A0 Moon against Earth, 0.05 a) judge it.
+    assert (
+        moon["floor_basis"] == "twins" and moon["depth_floor"] == pytest.approx(0.05) and not moon["within"]
+    )
+    # Only the convergence series, no main: every cell listed, none compared.
+    alone = convergence_summary(pd.DataFrame(rows[-8:]))
+    assert (alone["n"] == 0).all() and len(alone) == 2
+
+
+def test_the_reports_section_leads_with_the_summary_only_when_a_series_exists(tmp_path):
+    """Report section 9: the summary table (the README's) first when a convergence series is
+    in the bundle, with every planned cell; with none, each series is named as not computed."""
+    from analysis.dem_report import convergence_section
+
+    rows = [
+        *_cell("main", "earth", "earth", (0.5,) * 4, (5.0,) * 4, FS),
+        *_cell("main", "A0", "moon", (0.5, 0.7, 0.5, 0.5), (5.0, 6.0, 5.0, 5.0), FS),
+        *_cell("dt2", "earth", "earth", (0.45, 0.5, 0.6, 0.5), (5.5,) * 4, FS),
+    ]
+    obs = pd.DataFrame(rows)
+    md = "\n".join(convergence_section(obs, tmp_path))
+    assert "| dt2 | earth | earth | inf | 4 (0) |" in md
+    assert "not computed: " in md and (tmp_path / "convergence_dt2.csv").is_file()
+    assert md.index("| series | arm |") < md.index("| arm | gravity | bennu_gamma_s | observable |")
+    only_main = "\n".join(convergence_section(obs[obs["series"] == "main"], tmp_path))
+    assert "| series | arm |" not in only_main
+    assert "`dt2` (time step halved" in only_main and "not computed" in only_main

@@ -5,6 +5,7 @@ import math
 import pytest
 
 import dem_reference as dem
+import drft
 from analysis._paper import DEM_TRAJ_OUTCOMES
 from analysis.dem_figure import dem_traj_cells, dem_traj_figure, reference_experiments_figure
 
@@ -30,7 +31,11 @@ def test_all_27_impacts_are_listed_with_the_papers_statement(ref):
         if len(sound) == 0:
             assert (grp["majority"] == "missing").all()
         else:
-            assert grp["majority"].iloc[0] == sound["outcome"].value_counts().index[0]
+            # A tie between the most common outcomes (Bennu Bo = inf: one roll-out, one
+            # full-stop) has no majority.
+            counts = sound["outcome"].value_counts()
+            tie = len(counts) > 1 and counts.iloc[0] == counts.iloc[1]
+            assert grp["majority"].iloc[0] == ("split" if tie else counts.index[0])
 
 
 def test_a_failed_run_is_failed_in_the_figure_not_an_outcome(ref):
@@ -106,10 +111,20 @@ def test_a_crashed_reference_impact_is_failed_in_the_figure(ref):
         "impact bennu bennu-gamma 0.1 loc 0.55 (impact-0123 failed: ERROR on proc 0: lost atoms)",
         "impact bennu bennu-gamma 0.2 loc 0.8",  # never run: stays missing
     ]
+    # As if that impact had crashed before it was ever exported (the bundle may hold it now).
+    runs = ref["impact_runs"]
+    crashed = (runs["gravity"] == "bennu") & (runs["gamma_s"] == 0.1) & (runs["location"] == 0.55)
+    ref = {**ref, "impact_runs": runs[~crashed]}
     cells = dem_traj_cells({**ref, "provenance": {**ref["provenance"], "missing": missing}})
     hit = cells[(cells["gravity"] == "bennu") & (cells["location"] == 0.55)].set_index("bond_dem")
     assert hit.loc[9.37e-5, ["outcome", "audit", "run_id"]].tolist() == ["failed", "crashed", "impact-0123"]
-    assert hit.loc[math.inf, "outcome"] in ("missing", "failed") and hit.loc[math.inf, "audit"] != "crashed"
+    # The other Bond number's impact at 0.55 is untouched by that failure.
+    plain = dem_traj_cells(ref)
+    plain = plain[(plain["gravity"] == "bennu") & (plain["location"] == 0.55)].set_index("bond_dem")
+    assert (
+        hit.loc[math.inf, ["outcome", "audit"]].tolist() == plain.loc[math.inf, ["outcome", "audit"]].tolist()
+    )
+    assert hit.loc[math.inf, "audit"] != "crashed"
     assert (
         cells.loc[
             (cells["gravity"] == "bennu") & (cells["location"] == 0.8) & (cells["bond_dem"] == 4.68e-5),
@@ -138,6 +153,27 @@ def test_missing_tasks_are_priced_once_per_shared_stage_with_their_reason():
     assert priced["core_hours"].iloc[1] < alone["core_hours"].iloc[0]
     assert priced["core_hours"].sum() == pytest.approx(priced["cumulative_core_hours"].iloc[-1])
     assert len(dem.price_missing(tasks, {"missing": []})) == 0
+
+
+def test_a_bed_stage_is_priced_from_its_own_gravity_where_one_was_measured(tmp_path):
+    """A cohesive Bennu bed at the paper's stiffness: priced from the grain times the bundled
+    cohesive Bennu bed ran (it came to rest in minutes), not from the kind's median over every
+    gravity, which priced it at hours."""
+    from dem_reference._cost import _price, measure_cost
+
+    model = measure_cost(root=tmp_path)
+    bennu = f"{drft.GRAVITY['bennu']:.4g}"
+    assert ("cohesion", bennu) in model.bed_grain_times_at_g
+    tasks = dict(dem.plan_tasks(dem.REFERENCE_PLAN))
+    bed = tasks["impact bennu bennu-gamma 0.2 loc 0.3"].parent  # its cohesion stage
+    assert bed.fn.__name__ == "add_cohesion"
+    seconds, basis = _price(bed, model)
+    n_tg = model.bed_grain_times_at_g[("cohesion", bennu)]
+    assert basis == f"{n_tg:.3g} t_g measured for cohesion at g = {bennu} m/s^2"
+    # Without the measurement at Bennu's gravity: the kind's median, several times dearer.
+    model.bed_grain_times_at_g = {}
+    median, basis = _price(bed, model)
+    assert basis.endswith("measured for cohesion") and median > 3 * seconds
 
 
 def test_a_bennu_crash_is_explained_beside_its_failed_run(ref, tmp_path):

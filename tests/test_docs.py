@@ -59,6 +59,10 @@ def test_readme_dem_traj_table_is_the_bundles():
     assert text == gen.render(text), "README.md's Fig. DEM_traj table is stale: run python docs/gen_readme.py"
     block = text.partition(gen.START)[2].partition(gen.END)[0]
     assert len([ln for ln in block.splitlines() if ln.startswith("| ")]) == 1 + 9
+    # The convergence table: one row per cell of each convergence series the bundle holds.
+    conv = text.partition(gen.CONV_START)[2].partition(gen.CONV_END)[0]
+    rows = [ln for ln in conv.splitlines() if ln.startswith("| ")][1:]
+    assert rows and {r.split(" | ")[0] for r in rows} == {"| dt2", "| big"}
 
 
 @pytest.mark.parametrize("path", [README, *DOCS], ids=lambda p: p.relative_to(ROOT).as_posix())

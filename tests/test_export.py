@@ -129,7 +129,7 @@ def fake_lammps(monkeypatch):
     """LAMMPS replaced by `_fake_outputs`; `state["salt"]` changes the trajectories made."""
     state = {"salt": 0.0, "runs": 0}
 
-    def run_deck(deck, *, ranks=1, progress=None, poll_s=1.0):
+    def run_deck(deck, *, ranks=1, progress=None, poll_s=1.0, keep_fds=()):
         state["runs"] += 1
         _fake_outputs(Path(deck), state["salt"])
 

@@ -1,5 +1,5 @@
 """Issue 20 item 3: the model forms (pull-off on detachment, rising free surface, deepening
-inertial drag) as options.
+inertial drag, rate-weakened bearing) as options.
 
 The paper's model is the default and runs exactly as before the forms existed (bit for
 bit, hashed); each form is checked against a closed form of its own physics, and reaches
@@ -62,9 +62,16 @@ def test_default_medium_is_the_papers_model():
     assert float(k.k_pull) == pytest.approx(0.5 * float(k.k_coh), rel=1e-15)
     assert float(k.k_rise) == 2.0
     k = drft.coefficients(DISC, drft.Medium(drag_depth=0.7), 1.62)
-    assert k.forms == ("k_deep",) and float(k.k_deep) == 0.7
-    # The depth growth per radius is one number at every gravity (a dimensionless group).
-    assert float(drft.coefficients(DISC, drft.Medium(drag_depth=0.7), 9.81).k_deep) == 0.7
+    # The depth slope is a shape factor of its own, scaled like lambda (k_lam = lam rho_c /
+    # (pi rho_imp), lam 0.9): not a multiple of k_lam, so the two are separate groups.
+    assert k.forms == ("k_deep",) and float(k.k_deep) == pytest.approx(0.7 / 0.9 * float(k.k_lam), rel=1e-15)
+    # One number at every gravity (a dimensionless group).
+    assert float(drft.coefficients(DISC, drft.Medium(drag_depth=0.7), 9.81).k_deep) == float(k.k_deep)
+    k = drft.coefficients(DISC, drft.Medium(drag_depth=0.7, lam=0.1), 9.81)
+    assert float(k.k_deep) == pytest.approx(7.0 * float(k.k_lam), rel=1e-15)
+    k = drft.coefficients(DISC, drft.Medium(static_weakening=2.5), 1.62)
+    assert k.forms == ("k_weak",) and float(k.k_weak) == 2.5
+    assert float(drft.coefficients(DISC, drft.Medium(static_weakening=2.5), 9.81).k_weak) == 2.5
 
 
 @pytest.mark.slow
@@ -86,9 +93,27 @@ def test_forms_at_zero_are_the_papers_tractions_exactly():
     y = _states()
     base = _forces(y, _k())
     assert np.array_equal(_forces(y, _k(k_pull=np.float64(0.0), k_rise=np.float64(0.0))), base)
-    # q = 0 multiplies the inertial pressure by exactly 1, but XLA fuses the longer product
-    # differently (a few ulp); the default (k_deep None) runs the paper's expression itself.
+    # A zero slope adds exactly 0 to k_lam, but XLA fuses the longer expression differently
+    # (a few ulp); the default (k_deep None) runs the paper's expression itself.
     np.testing.assert_allclose(_forces(y, _k(k_deep=np.float64(0.0))), base, rtol=1e-14, atol=1e-16)
+    np.testing.assert_allclose(_forces(y, _k(k_weak=np.float64(0.0))), base, rtol=1e-14, atol=1e-16)
+
+
+@pytest.mark.slow
+def test_zero_weakening_and_zero_depth_slope_are_the_papers_trajectory_bit_for_bit():
+    # b = 0 and a zero slope are no form at all: the paper's groups and arithmetic, so the
+    # trajectory is the paper's to the last bit (the form's own expression at 0 differs by
+    # a few ulp under XLA, grown by the adaptive steps to ~1e-4 m: see the test above).
+    for name in ("static_weakening", "drag_depth"):
+        k = drft.coefficients(DISC, drft.Medium(cohesion=5.0, **{name: 0.0}), 9.81)
+        assert k.forms == ()
+    kw = {"speed": 2.0, "angle_deg": 30.0}
+    paper = drft.simulate(**kw, medium=drft.Medium(cohesion=5.0))
+    zero = drft.simulate(**kw, medium=drft.Medium(cohesion=5.0, static_weakening=0.0, drag_depth=0.0))
+    assert _digest(zero.t, zero.state, zero.force, zero.work) == _digest(
+        paper.t, paper.state, paper.force, paper.work
+    )
+    assert zero.outcome == paper.outcome
 
 
 def test_forms_are_refused_for_other_shapes():
@@ -100,9 +125,9 @@ def test_forms_are_refused_for_other_shapes():
 def test_deep_drag_of_a_sinking_disc_is_the_depth_weighted_inertial_integral():
     # Straight down at speed |w|, no spin: the wetted leading arc is the submerged arc
     # (sin s < -z) within the lower half, the element's inertial pressure k_lam (w sin s)^2
-    # grows by q depth, depth = -(z + sin s), along -n: the extra force is
-    # dFz = -int dp sin(s) ds = k_lam q w^2 int sin(s)^3 (z + sin s) ds, by adaptive
-    # quadrature (scipy) here.
+    # grows by k_deep (w sin s)^2 depth, depth = -(z + sin s), along -n: the extra force is
+    # dFz = -int dp sin(s) ds = k_deep w^2 int sin(s)^3 (z + sin s) ds (whatever k_lam is),
+    # by adaptive quadrature (scipy) here.
     from scipy.integrate import quad
 
     w, q, zs = -1.7, 0.6, (0.3, -0.2, 0.9)
@@ -116,12 +141,12 @@ def test_deep_drag_of_a_sinking_disc_is_the_depth_weighted_inertial_integral():
         half = min(math.acos(z), math.pi / 2)  # the leading half-circle is the lower half
         lo, hi = -math.pi / 2 - half, -math.pi / 2 + half
         ref, _ = quad(lambda s, z=z: math.sin(s) ** 3 * (z + math.sin(s)), lo, hi, epsabs=1e-14, epsrel=1e-13)
-        dfz = 0.3 * q * w * w * ref
+        dfz = q * w * w * ref
         assert dfz > 0  # it resists the sinking
         # The solver integrates the arc by the 8-node Gauss-Legendre rule (~1e-6 of the exact
         # integral here): to round-off the rule's own value, to its error the exact one.
         s = lo + 0.5 * (x + 1.0) * (hi - lo)
-        rule = 0.3 * q * w * w * 0.5 * (hi - lo) * np.sum(wts * np.sin(s) ** 3 * (z + np.sin(s)))
+        rule = q * w * w * 0.5 * (hi - lo) * np.sum(wts * np.sin(s) ** 3 * (z + np.sin(s)))
         assert fz == pytest.approx(rule, rel=1e-12)
         assert fz == pytest.approx(dfz, rel=3e-6)
         assert fx == pytest.approx(0.0, abs=1e-13)
@@ -141,6 +166,55 @@ def test_deep_drag_only_takes_energy_and_is_nothing_at_the_surface():
     assert np.all(d0[:, 3] <= 1e-15) and np.any(d0[:, 3] < -1e-3)
     out = y[:, drft.STATE.z] >= 1.0
     assert out.any() and np.all(d[out] == 0.0)
+
+
+def test_weakened_bearing_is_the_papers_quasi_static_traction_times_exp_of_the_speed():
+    # Without spin every element moves at the centre's speed |v|, so the weakened
+    # quasi-static part is the paper's times exp(-b |v|): the inertial and cohesive parts
+    # (the tractions at k_alpha = 0) and the wetted arc are unchanged; force, torque and
+    # power are linear in the traction, so all of them scale alike.
+    b = 0.7
+    y = _states()
+    y[:, drft.STATE.omega] = 0.0
+    paper = _forces(y, _k())
+    no_bearing = _forces(y, drft.Coefficients(np.float64(0.0), np.float64(0.3), np.float64(0.05)))
+    got = _forces(y, _k(k_weak=np.float64(b)))
+    speed = np.hypot(y[:, drft.STATE.u], y[:, drft.STATE.w])
+    want = no_bearing + np.exp(-b * speed)[:, None] * (paper - no_bearing)
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-14)
+    assert np.array_equal(got[:, 4], paper[:, 4])
+    wet = paper[:, 4] > 0
+    assert np.all(np.abs(got[wet, 1] - no_bearing[wet, 1]) < np.abs(paper[wet, 1] - no_bearing[wet, 1]))
+    # At rest (no element moves) the bearing is the paper's: the yield is recovered.
+    y[:, [drft.STATE.u, drft.STATE.w]] = 0.0
+    np.testing.assert_allclose(_forces(y, _k(k_weak=np.float64(b))), _forces(y, _k()), rtol=1e-14, atol=1e-16)
+
+
+def test_weakened_bearing_is_continuous_in_the_speed_and_the_full_yield_at_rest():
+    # With spin each element moves at its own speed; as every velocity shrinks by eps the
+    # weakened traction tends to the bearing at rest (the paper's: exp(0) = 1) linearly,
+    # no jump where an element stops, and its derivatives at rest are finite (the speed's
+    # square root has none at 0: the double `where`).
+    b = 1.3
+    y = _states()
+    vel = [drft.STATE.u, drft.STATE.w, drft.STATE.omega]
+    gaps = []
+    for eps in (1e-3, 1e-4, 1e-5):
+        ye = y.copy()
+        ye[:, vel] *= eps
+        gaps.append(np.max(np.abs(_forces(ye, _k(k_weak=np.float64(b))) - _forces(ye, _k()))))
+    # -b eps sum |v_e| q_e to first order: a tenth for each tenth of the speeds
+    assert gaps[0] > 0
+    assert gaps[1] == pytest.approx(gaps[0] / 10, rel=0.02)
+    assert gaps[2] == pytest.approx(gaps[0] / 100, rel=0.02)
+    rest = y.copy()
+    rest[:, vel] = 0.0
+    k = _k(k_weak=np.float64(b))
+    jac = jax.vmap(jax.jacfwd(lambda r: jax.numpy.stack(tractions(r, k, "li2013", 8, 0.0))))(rest)
+    assert np.all(np.isfinite(np.asarray(jac)))
+    # and along the weakening itself: b -> 0 tends to the paper's traction, linearly
+    d = [np.max(np.abs(_forces(y, _k(k_weak=np.float64(b))) - _forces(y, _k()))) for b in (1e-3, 1e-6)]
+    assert d[0] > 0 and d[1] == pytest.approx(d[0] / 1000, rel=0.01)
 
 
 def test_pull_off_on_a_rising_disc_is_the_stress_times_the_chord():
@@ -222,6 +296,9 @@ def test_forms_reach_the_sweep():
         ({"drag_depth": -0.5}, "drag_depth = -0.5 is invalid; accepted: [0, inf)"),
         ({"drag_depth": math.inf}, "drag_depth = inf is invalid; accepted: [0, inf)"),
         ({"drag_depth": True}, "drag_depth = True is invalid"),
+        ({"static_weakening": -1.0}, "static_weakening = -1.0 is invalid; accepted: [0, inf)"),
+        ({"static_weakening": math.nan}, "static_weakening = nan is invalid; accepted: [0, inf)"),
+        ({"static_weakening": "2"}, "static_weakening = '2' is invalid"),
     ],
 )
 def test_bad_form_parameters_are_refused_by_name(kwargs, message):
@@ -272,7 +349,12 @@ def test_spread_factors_are_log_normal_with_the_relative_spread():
             {"spread": {"zeta": -0.1}},
             "medium_spread = 'zeta=-0.1' is invalid; accepted: a relative spread REL >= 0",
         ),
-        ({"spread": {"pull_off": 0.1}}, "pull_off spread only with a medium that has pull_off set"),
+        ({"spread": {"pull_off": 0.1}}, "pull_off spread only with a medium whose pull_off is above 0"),
+        (
+            # Set, but at 0: the form is off, so the message must not say it is unset.
+            {"spread": {"drag_depth": 0.1}, "medium": drft.Medium(drag_depth=0.0)},
+            "drag_depth spread only with a medium whose drag_depth is above 0 (at 0 the form is off",
+        ),
         ({"spread": {"packing": 2.0}}, "a spread whose draws keep packing < 1"),
         (
             {"factors": np.ones((2, 3))},
@@ -309,9 +391,14 @@ def test_bad_draws_are_refused_before_any_integration(kwargs, message):
         ),
         (["--pull-off", "-1"], "--pull-off = -1.0 is invalid; accepted: [0, inf)"),
         (["--drag-depth", "-2"], "--drag-depth = -2.0 is invalid; accepted: [0, inf)"),
+        (["--static-weakening", "-0.5"], "--static-weakening = -0.5 is invalid; accepted: [0, inf)"),
+        (
+            ["--draws", "4", "--medium-spread", "static_weakening=0.1"],
+            "static_weakening spread only with a medium whose static_weakening is above 0",
+        ),
         (
             ["--draws", "4", "--medium-spread", "drag_depth=0.1"],
-            "drag_depth spread only with a medium that has drag_depth set",
+            "drag_depth spread only with a medium whose drag_depth is above 0",
         ),
     ],
 )
@@ -377,27 +464,19 @@ def test_unknown_model_form_is_refused_by_name():
 
     from analysis.skill import MODEL_FORMS, fit_models
 
-    assert set(MODEL_FORMS) == {"fit", "pull-off", "surface-rise", "deep-drag", "deep-drag-static"}
+    assert set(MODEL_FORMS) == {
+        "fit",
+        "pull-off",
+        "surface-rise",
+        "deep-drag",
+        "deep-drag-static",
+        "weak-static",
+        "deep-weak",
+        "deep-weak-static",
+        "deep-pull",
+    }
     with pytest.raises(drft.ParameterError, match="model = 'drag' is invalid; accepted: one of"):
         fit_models(pd.DataFrame({"bond_dem": []}), t_split={}, model="drag")
-
-
-@pytest.mark.slow
-def test_calibration_recovers_a_pull_off_stress_from_its_own_trajectory():
-    from analysis import calibration as cal
-
-    truth = drft.Coefficients(np.float64(0.9), np.float64(0.25), np.float64(0.08), k_pull=np.float64(0.05))
-    y0 = np.zeros(drft.N_STATE)
-    y0[drft.STATE.z], y0[drft.STATE.u], y0[drft.STATE.w] = 1.0, 3.0, -2.0
-    t = np.linspace(0.0, 2.5, 51)
-    log_true = np.log([0.9, 0.25, 0.08, 0.05])
-    base = cal.TargetTrajectory(t=t, xz=np.zeros((len(t), 2)), y0=y0)
-    xz = np.asarray(cal.positions(log_true, base, settings=cal.ENSEMBLE_SETTINGS, forms=("k_pull",)))
-    target = cal.TargetTrajectory(t=t, xz=xz, y0=y0)
-    start = drft.Coefficients(truth.k_alpha, truth.k_lam, truth.k_coh, k_pull=np.float64(0.02))
-    fit = cal.calibrate([target], start, fixed=("k_alpha", "k_lam", "k_coh"), settings=cal.ENSEMBLE_SETTINGS)
-    assert fit["converged"] and fit["groups"] == ("k_alpha", "k_lam", "k_coh", "k_pull")
-    assert fit["k_pull"] == pytest.approx(0.05, rel=1e-3)
 
 
 def _dimless(tr):
@@ -427,34 +506,105 @@ def test_deep_drag_holds_the_disc_shallower_and_keeps_froude_similarity():
 
 
 @pytest.mark.slow
-def test_deep_drag_reaches_the_sweep_and_its_draws():
-    deep = drft.Medium(drag_depth=1.0)
+@pytest.mark.parametrize(
+    ("field", "value", "group", "deeper"),
+    # A drag that deepens stops every disc at most as deep, some shallower; a weaker
+    # bearing lets every disc at least as deep, some deeper.
+    [("drag_depth", 1.0, "k_deep", False), ("static_weakening", 2.0, "k_weak", True)],
+)
+def test_a_form_reaches_the_sweep_and_its_draws(field, value, group, deeper):
+    medium = drft.Medium(**{field: value})
     paper = drft.sweep(**GRID)
-    swept = drft.sweep(**GRID, medium=deep)
-    assert np.all(swept.max_depth <= paper.max_depth) and np.any(swept.max_depth < paper.max_depth)
-    res = drft.sweep_draws(6, spread={"drag_depth": 0.5}, seed=2, medium=deep, **GRID)
-    assert res.groups == ("k_alpha", "k_lam", "k_coh", "k_deep")
+    swept = drft.sweep(**GRID, medium=medium)
+    gain = swept.max_depth - paper.max_depth if deeper else paper.max_depth - swept.max_depth
+    assert np.all(gain >= (-1e-12 if deeper else 0.0)) and np.any(gain > 0)
+    res = drft.sweep_draws(6, spread={field: 0.5}, seed=2, medium=medium, **GRID)
+    assert res.groups == ("k_alpha", "k_lam", "k_coh", group)
     f = res.factors
     assert np.all(f[:, :3] == 1.0) and np.all(f[:, 3] != 1.0)
     assert np.allclose(res.probability.sum(axis=1) + res.failed, 1.0)
 
 
 @pytest.mark.slow
-def test_calibration_recovers_the_drag_depth_growth_from_its_own_trajectory():
+def test_weakened_bearing_keeps_froude_similarity_and_rests_the_disc_deeper():
+    # A slow vertical drop comes to rest: with the bearing weakened while it moves, the
+    # disc overshoots the paper's rest depth and stays there (the quasi-static traction only
+    # resists motion, it pushes nothing back), at both gravities alike.
+    settings = drft.SolverSettings(rtol=1e-10, atol=1e-12, t_max=8.0)
+    medium = drft.Medium(static_weakening=1.0)
+    curves = []
+    for g in (drft.GRAVITY["earth"], drft.GRAVITY["moon"]):
+        tr = drft.simulate(
+            gravity=g, speed=drft.speed_from_froude(0.5, g), angle_deg=90.0, medium=medium, settings=settings
+        )
+        assert tr.outcome == "full-stop"
+        curves.append(_dimless(tr))
+    (t0, y0), (t1, y1) = curves
+    n = min(len(t0), len(t1)) - 1  # the terminal sample can differ by a step
+    np.testing.assert_allclose(t1[:n], t0[:n], rtol=1e-12)
+    np.testing.assert_allclose(y1[:n], y0[:n], atol=1e-8)
+    v = drft.speed_from_froude(0.5, drft.GRAVITY["earth"])
+    paper = drft.simulate(speed=v, angle_deg=90.0, settings=settings)
+    _, yp = _dimless(paper)
+    assert paper.outcome == "full-stop"
+    # Rest heights of the centre [a]: paper 0.59, weakened 0.19 (b = 1).
+    assert y0[-1, 1] < yp[-1, 1] - 0.2 and y0[-1, 1] > 0.0
+
+
+@pytest.mark.slow
+def test_deep_weak_forms_keep_the_froude_and_bond_collapse_with_cohesion():
+    # Both forms of `deep-weak` at once in a cohesive bed: Earth and Moon at one Froude
+    # number and one cohesion group c / (rho g a) (c Bond-scaled) give one dimensionless
+    # trajectory; with the same c [Pa] at both gravities they do not.
+    settings = drft.SolverSettings(rtol=1e-10, atol=1e-12, t_max=6.0)
+    curves = {}
+    for scaled in (True, False):
+        for g in (drft.GRAVITY["earth"], drft.GRAVITY["moon"]):
+            c = 200.0 * (g / drft.EARTH_GRAVITY if scaled else 1.0)
+            medium = drft.Medium(cohesion=c, drag_depth=0.8, static_weakening=1.5)
+            tr = drft.simulate(
+                gravity=g,
+                speed=drft.speed_from_froude(6.0, g),
+                angle_deg=35.0,
+                medium=medium,
+                settings=settings,
+            )
+            curves[scaled, g] = _dimless(tr)
+    dev = {}
+    for scaled in (True, False):
+        (t0, y0), (t1, y1) = curves[scaled, drft.GRAVITY["earth"]], curves[scaled, drft.GRAVITY["moon"]]
+        n = min(len(t0), len(t1)) - 1
+        ref = np.column_stack([np.interp(t1[:n], t0, y0[:, j]) for j in range(2)])
+        dev[scaled] = float(np.max(np.abs(y1[:n] - ref)))
+    assert dev[True] < 1e-6
+    assert dev[False] > 0.1
+
+
+@pytest.mark.slow
+def test_calibration_recovers_the_surface_drag_its_depth_slope_and_the_weakening_together():
+    # The groups of `deep-weak`, each its own (log) parameter: from their own trajectory the
+    # fit recovers the surface drag, the depth slope and the weakening at once. (The fit of
+    # the depth slope alone, forms=("k_deep",), is no longer tested on its own: it runs the
+    # same groups-and-forms code with one form; the pull-off form's recovery is in
+    # test_calibration's bootstrap ensemble.)
     from analysis import calibration as cal
 
     y0 = np.zeros(drft.N_STATE)
     y0[drft.STATE.z], y0[drft.STATE.u], y0[drft.STATE.w] = 1.0, 6.0, -5.0
     t = np.linspace(0.0, 1.5, 31)
-    log_true = np.log([0.9, 0.25, 1e-300, 0.8])
+    truth = (0.9, 0.05, 1e-300, 0.6, 0.8)
+    forms = ("k_deep", "k_weak")
     base = cal.TargetTrajectory(t=t, xz=np.zeros((len(t), 2)), y0=y0)
-    xz = np.asarray(cal.positions(log_true, base, settings=cal.ENSEMBLE_SETTINGS, forms=("k_deep",)))
+    xz = np.asarray(cal.positions(np.log(truth), base, settings=cal.ENSEMBLE_SETTINGS, forms=forms))
     target = cal.TargetTrajectory(t=t, xz=xz, y0=y0)
-    start = drft.Coefficients(np.float64(0.9), np.float64(0.25), np.float64(0.0), k_deep=np.float64(0.3))
-    fixed = ("k_alpha", "k_lam", "k_coh")
-    fit = cal.calibrate([target], start, fixed=fixed, settings=cal.ENSEMBLE_SETTINGS)
-    assert fit["converged"] and fit["groups"] == ("k_alpha", "k_lam", "k_coh", "k_deep")
-    assert fit["k_deep"] == pytest.approx(0.8, rel=1e-3)
-    # Its own trajectory: a residual at round-off, and only q's log-variance is not zero.
-    assert fit["rms"] < 1e-6 and fit["k_lam_err"] == 0.0
-    assert fit["cov_log"].shape == (4, 4) and np.all(fit["cov_log"][:3] == 0.0)
+    start = drft.Coefficients(
+        np.float64(0.9), np.float64(0.2), np.float64(0.0), k_deep=np.float64(0.2), k_weak=np.float64(0.3)
+    )
+    fit = cal.calibrate([target], start, fixed=("k_alpha", "k_coh"), settings=cal.ENSEMBLE_SETTINGS)
+    assert fit["converged"] and fit["groups"] == ("k_alpha", "k_lam", "k_coh", "k_deep", "k_weak")
+    assert fit["k_lam"] == pytest.approx(0.05, rel=1e-3)
+    assert fit["k_deep"] == pytest.approx(0.6, rel=1e-3)
+    assert fit["k_weak"] == pytest.approx(0.8, rel=1e-3)
+    # Its own trajectory: a residual at round-off, and the fixed groups' log-variances zero.
+    assert fit["rms"] < 1e-6 and fit["k_alpha_err"] == 0.0 and fit["k_coh_err"] == 0.0
+    assert fit["cov_log"].shape == (5, 5) and np.all(fit["cov_log"][[0, 2]] == 0.0)

@@ -161,6 +161,16 @@ def test_draws_refuse_a_fit_without_covariance_and_bad_counts():
         skill.draw_coefficients(_fit(np.full((3, 3), np.nan)), 4)
     with pytest.raises(drft.ParameterError, match=r"^n = 0"):
         skill.draw_coefficients(_fit(np.zeros((3, 3))), 0)
+    # A group the fit does not identify (k_lam +- 1.03 around 6e-9: a log sd of ~1.7e8)
+    # has no meaningful draws; at exactly a factor of 100 at one sigma it still has.
+    cov = np.zeros((3, 3))
+    cov[1, 1] = np.log(100.0) ** 2
+    assert np.isfinite(skill.draw_coefficients(_fit(cov), 8).k_lam).all()
+    cov[1, 1] = (1.03 / 6e-9) ** 2
+    with pytest.raises(
+        drft.ParameterError, match=r"^fit = 'log standard deviation of k_lam 1.72e\+08'.*not identified"
+    ):
+        skill.draw_coefficients(_fit(cov), 8)
 
 
 @pytest.mark.slow
@@ -204,6 +214,7 @@ def test_skill_section_names_its_models_and_the_forms_command(tmp_path):
 
     text = "\n".join(skill.skill_section(Study(), tmp_path))
     assert "Models scored: paper, fit." in text
-    assert "`drft fit dem --forms fit pull-off surface-rise deep-drag deep-drag-static --out DIR`" in text
+    forms = "fit pull-off surface-rise deep-drag deep-drag-static weak-static deep-weak deep-weak-static deep-pull"
+    assert f"`drft fit dem --forms {forms} --out DIR`" in text
     assert "cells fit: agreement 0.50 (ceiling 0.50), rms 0.50 a" in text
     assert (tmp_path / "drft_skill.csv").is_file()
