@@ -130,7 +130,8 @@ SERIES_TEXT = {
     "Eramp": "paper's E reached in 20 steps",
     "main+seed2": "both seeds pooled",
     "bennu": "the paper's arm at Bennu",
-    "dt2": "time step halved (deck 5, main beds)",
+    "dt2": "time step halved where the collision sets it (deck 5, main beds)",
+    "dt2k": "time step halved whichever rule sets it (deck 6, the n16 beds)",
     "big": "the paper's 6900-grain bed",
     "n16": "16 release points, fixed layer at rest (deck 6)",
 }
@@ -324,8 +325,8 @@ def arm_observables(runs: pd.DataFrame, traj: pd.DataFrame, *, sensitivity: bool
     """Per impact of the arms export: outcome, its threshold margin and the scaled
     observables (`OBSERVABLES`, `DIAGNOSTICS`), with `series` (the bed: `main`, or a
     replication such as `seed2`, `L2r`), `arm`, `gravity`, `bennu_gamma_s` [J/m^2],
-    `location` [-], the audit record (`dem_reference.AUDIT_COLUMNS`, where the export has
-    it) and:
+    `location` [-], the time step `dt` [s], the audit record (`dem_reference.AUDIT_COLUMNS`,
+    where the export has it) and:
 
     - `failed`: the run's audit failed (`audit_failed`); its `outcome` is `failed`, and it
       enters no statistic and no outcome count;
@@ -377,6 +378,7 @@ def arm_observables(runs: pd.DataFrame, traj: pd.DataFrame, *, sensitivity: bool
                 "bed_at_rest": bool(r["bed_at_rest"]),
                 "pi_e": float(r["pi_e"]),
                 "pi_eta": float(r["pi_eta"]),
+                "dt": float(r["dt"]) if "dt" in r.index else math.nan,
             }
         )
     obs = pd.DataFrame(rows)

@@ -5,9 +5,11 @@ equations at two gravities) part from round-off by tau ~ 1. Halving the time ste
 enlarging the bed changes round-off, so a rerun can never agree exactly; it is converged
 when its differences from the reference run are no larger than the A0 twins' differences
 in the same regime (gravity, Bond case). `step_convergence` pairs each impact of a
-convergence series (`dem_reference.ARM_PLANS`: `dt2`, impacts at dt / 2 on the main beds;
-`big`, the paper's 6900-grain bed) with the main series' impact at the same release point
-and compares the paired differences with that floor, observable by observable.
+convergence series (`dem_reference.ARM_PLANS`: `dt2` and `dt2k`, impacts at dt / 2 on the beds of the series
+they rerun; `big`, the paper's 6900-grain bed) with the reference series' impact at the same
+release point (`REFERENCE_SERIES`) and compares the paired differences with that floor,
+observable by observable. A step series' cell whose step was not halved is listed as such,
+never as converged.
 """
 
 from __future__ import annotations
@@ -22,6 +24,9 @@ from .dem_arms import OBSERVABLES
 __all__ = [
     "CONVERGENCE_SERIES",
     "FLOOR_SERIES",
+    "REFERENCE_SERIES",
+    "STEP_RATIO_MAX",
+    "STEP_SERIES",
     "convergence_markdown",
     "convergence_summary",
     "planned_cells",
@@ -30,15 +35,27 @@ __all__ = [
 
 #: Convergence series of the arms experiment and what they vary, in words.
 CONVERGENCE_SERIES = {
-    "dt2": "time step halved (impacts at dt / 2 on the main series' beds)",
+    "dt2": "time step halved where the elastic collision sets it (impacts at dt / 2 on the main series' beds)",
+    "dt2k": "time step halved whichever rule sets it (the Bond-matched cells, on the n16 series' beds)",
     "big": "the paper's 6900-grain bed (2.4 times the width and depth)",
 }
 
-#: What a convergence series' differences are judged against. A series on the main beds
-#: (dt2) against the chaos floor of the A0 twins; a series on a bed poured anew (big) against
-#: another pour of the main bed's size (seed2 against main), since a new pour moves every
-#: impact whatever its size: None is the twins.
-FLOOR_SERIES: dict[str, str | None] = {"dt2": None, "big": "seed2"}
+#: The series each convergence series reruns, impact for impact: `dt2k` runs at this code's
+#: deck (deck-5 stages are looked up, never computed), so it reruns the deck-6 `n16` series.
+REFERENCE_SERIES = {"dt2": "main", "dt2k": "n16", "big": "main"}
+
+#: What a convergence series' differences are judged against. A series on the reference beds
+#: (dt2, dt2k) against the chaos floor of the A0 twins; a series on a bed poured anew (big)
+#: against another pour of the main bed's size (seed2 against main), since a new pour moves
+#: every impact whatever its size: None is the twins.
+FLOOR_SERIES: dict[str, str | None] = {"dt2": None, "dt2k": None, "big": "seed2"}
+
+#: Series that halve the time step, and the largest step ratio (series over reference,
+#: median over the cell's pairs) that still counts as a step test [-]. A Bond-matched
+#: step is the cohesive kick's (`dem_reference.Numerics.max_kick`), which `dt2` leaves as
+#: it is: its Bond-matched cells ran at ratio 1, reruns that test nothing.
+STEP_SERIES = ("dt2", "dt2k")
+STEP_RATIO_MAX = 0.75
 
 _COMPARED = ("depth", "distance")
 
@@ -58,7 +75,7 @@ def _floor(main: pd.DataFrame, gravity: str, gb: float, col: str) -> tuple[float
     return (float(np.max(np.abs(d))) if len(d) else math.nan), int(len(d))
 
 
-def step_convergence(obs: pd.DataFrame, series: str = "dt2", reference: str = "main") -> pd.DataFrame:
+def step_convergence(obs: pd.DataFrame, series: str = "dt2", reference: str | None = None) -> pd.DataFrame:
     """Paired differences of a convergence series against the reference series, per cell
     and observable, beside the regime's chaos floor.
 
@@ -66,7 +83,7 @@ def step_convergence(obs: pd.DataFrame, series: str = "dt2", reference: str = "m
         obs: per-impact observables of the arms (`analysis.dem_arms.arm_observables`,
             with `series`; failed runs removed).
         series: the convergence series (`CONVERGENCE_SERIES`).
-        reference: the series it reruns.
+        reference: the series it reruns (default `REFERENCE_SERIES`, else `main`).
 
     Returns:
         One row per (arm, gravity, bennu_gamma_s [J/m^2], observable): `n` (pairs),
@@ -74,13 +91,17 @@ def step_convergence(obs: pd.DataFrame, series: str = "dt2", reference: str = "m
         `floor` (the largest |A0 - Earth| of the regime in the reference series) with
         `floor_n`, `within_floor` (max |difference| <= floor), and for the observable
         `outcome_changed` the number of release points whose outcome differs (mean: the
-        fraction) against the A0 twins' fraction as the floor.
+        fraction) against the A0 twins' fraction as the floor; on every row `dt_ratio`, the
+        median over the pairs of the series' time step over the reference's [-] (NaN
+        without a `dt` column).
     """
+    reference = reference or REFERENCE_SERIES.get(series, "main")
     obs = obs if "series" in obs.columns else obs.assign(series="main")
     conv, main = obs[obs["series"] == series], obs[obs["series"] == reference]
     pairs = conv.merge(main, on=_KEY, suffixes=("", "_ref"))
     rows = []
     for (arm, gravity, gb), c in pairs.groupby(["arm", "gravity", "bennu_gamma_s"], sort=False):
+        ratio = float(np.median(c["dt"] / c["dt_ref"])) if "dt" in c.columns else math.nan
         for col in [k for k in OBSERVABLES if k in c.columns]:
             d = (c[col] - c[f"{col}_ref"]).to_numpy(dtype=float)
             d = d[np.isfinite(d)]
@@ -100,6 +121,7 @@ def step_convergence(obs: pd.DataFrame, series: str = "dt2", reference: str = "m
                     "within_floor": bool(worst <= floor)
                     if math.isfinite(worst) and math.isfinite(floor)
                     else False,
+                    "dt_ratio": ratio,
                 }
             )
         changed = int((c["outcome"] != c["outcome_ref"]).sum())
@@ -120,6 +142,7 @@ def step_convergence(obs: pd.DataFrame, series: str = "dt2", reference: str = "m
                 "floor": floor,
                 "floor_n": int(len(tw)),
                 "within_floor": bool(changed / len(c) <= floor + 1e-12) if math.isfinite(floor) else False,
+                "dt_ratio": ratio,
             }
         )
     return pd.DataFrame(rows)
@@ -162,8 +185,11 @@ def convergence_summary(
         |series - main|) and `<obs>_floor` (the floor's largest |difference|), `changed`
         (release points whose outcome differs) and `changed_floor` (the floor's fraction of
         changed outcomes [-]), `floor_basis` (`twins` or the floor series' name), `floor_n`
-        (pairs behind the floor), `within` (depth, distance and outcomes all within their
-        floor; False for a cell not computed).
+        (pairs behind the floor), `dt_ratio` (the series' step over the reference's, median
+        [-]), `step_tested` (False for a cell of a `STEP_SERIES` whose ratio is above
+        `STEP_RATIO_MAX`: its step was not halved), `within` (depth, distance and outcomes all
+        within their floor, and the step tested; False for a cell not computed). "main" above
+        is the series' `REFERENCE_SERIES`.
     """
     obs = obs if "series" in obs.columns else obs.assign(series="main")
     bad = _failed(obs)
@@ -189,7 +215,12 @@ def convergence_summary(
             by = mine.set_index("observable") if len(mine) else pd.DataFrame()
             fl = floor_src.set_index("observable") if len(floor_src) else pd.DataFrame()
             row["n"] = int(by.loc["outcome_changed", "n"]) if "outcome_changed" in by.index else 0
-            within = row["n"] > 0
+            row["dt_ratio"] = (
+                float(by["dt_ratio"].iloc[0]) if "dt_ratio" in by.columns and len(by) else math.nan
+            )
+            # A ratio unknown (no dt column) is not held against the cell; 1 is.
+            row["step_tested"] = not (series in STEP_SERIES and row["dt_ratio"] > STEP_RATIO_MAX)
+            within = row["n"] > 0 and row["step_tested"]
             for col in _COMPARED:
                 have = col in by.index
                 row[f"{col}_mean"] = by.loc[col, "mean_difference"] if have else math.nan
@@ -234,30 +265,41 @@ def convergence_markdown(
     in brackets, in disc radii a; outcomes as changed of n with the floor's fraction."""
     table = convergence_summary(obs, planned)
     head = (
-        "| series | arm | gravity | Bo (Bennu gamma_s [J/m^2]) | n (failed) | depth [a]: mean, max (floor) "
-        "| distance [a]: mean, max (floor) | outcomes changed (floor fraction) | floor: basis, n | within |"
+        "| series (vs) | arm | gravity | Bo (Bennu gamma_s [J/m^2]) | dt / dt_ref | n (failed) "
+        "| depth [a]: mean, max (floor) | distance [a]: mean, max (floor) | outcomes changed (floor fraction) "
+        "| floor: basis, n | within |"
     )
-    lines = [head, "|" + "---|" * 10]
+    lines = [head, "|" + "---|" * 11]
     for r in table.itertuples(index=False):
         bond = "inf" if r.bennu_gamma_s == 0 else f"matched ({r.bennu_gamma_s:g})"
+        name = f"{r.series} ({REFERENCE_SERIES.get(r.series, 'main')})"
         if r.n == 0:
             lines.append(
-                f"| {r.series} | {r.arm} | {r.gravity} | {bond} | 0 ({r.failed}) | not computed | | | | |"
+                f"| {name} | {r.arm} | {r.gravity} | {bond} | | 0 ({r.failed}) | not computed | | | | |"
             )
             continue
+        verdict = ("yes" if r.within else "no") if r.step_tested else "no test: step not halved"
         lines.append(
-            f"| {r.series} | {r.arm} | {r.gravity} | {bond} | {r.n} ({r.failed}) | "
+            f"| {name} | {r.arm} | {r.gravity} | {bond} | {_num(r.dt_ratio)} | {r.n} ({r.failed}) | "
             f"{_num(r.depth_mean, True)}, {_num(r.depth)} ({_num(r.depth_floor)}) | "
             f"{_num(r.distance_mean, True)}, {_num(r.distance)} ({_num(r.distance_floor)}) | "
-            f"{r.changed} of {r.n} ({_num(r.changed_floor)}) | {r.floor_basis}, {r.floor_n} | "
-            f"{'yes' if r.within else 'no'} |"
+            f"{r.changed} of {r.n} ({_num(r.changed_floor)}) | {r.floor_basis}, {r.floor_n} | {verdict} |"
         )
     done = table[table["n"] > 0]
     missing = table[table["n"] == 0]
+    tests = done[done["step_tested"]]
     sentence = (
-        f"{int(done['within'].sum())} of {len(done)} computed cells lie within their floor in depth, distance "
+        f"{int(tests['within'].sum())} of {len(tests)} computed cells lie within their floor in depth, distance "
         f"and outcomes; {int(done['failed'].sum())} runs failed their audit"
     )
+    if len(tests) < len(done):
+        untested = done[~done["step_tested"]]
+        sentence += (
+            f"; {len(untested)} cells of "
+            + ", ".join(sorted(set(untested["series"])))
+            + " ran at the reference step (dt / dt_ref above "
+            f"{STEP_RATIO_MAX:g}: cohesion's kick, not the collision, sets a Bond-matched step) and test nothing"
+        )
     if len(missing):
         sentence += "; not computed: " + ", ".join(
             f"{r.series} {r.arm} {r.gravity}" for r in missing.itertuples()

@@ -17,6 +17,9 @@ from ._io import save_figure, write_csv
 from .dem_convergence import (
     CONVERGENCE_SERIES,
     FLOOR_SERIES,
+    REFERENCE_SERIES,
+    STEP_RATIO_MAX,
+    STEP_SERIES,
     convergence_markdown,
     planned_cells,
     step_convergence,
@@ -171,8 +174,12 @@ def convergence_section(obs: pd.DataFrame, out: Path) -> list[str]:
         md += [
             "Every convergence series in one table (the README's), each planned cell with its runs that failed "
             "their audit: per cell the mean of series - main, the largest |difference| with its floor in "
-            "brackets, and the outcomes changed beside the floor's fraction. `dt2` reruns the main beds and is "
-            "judged against the chaos floor of the A0 twins; `big` is a new pour, so it is judged against "
+            'brackets, and the outcomes changed beside the floor\'s fraction ("main" is the series each reruns, '
+            "in brackets after its name). `dt2` reruns the main beds at the collision's step halved; in a "
+            "Bond-matched bed the cohesive kick sets the step, so its Bond-matched cells ran at the main step "
+            "(dt / dt_ref 1) and test nothing: `dt2k` halves both rules there, on the `n16` beds (deck 6) "
+            "against the `n16` runs. Both are judged against the chaos floor of the A0 twins; `big` is a new "
+            "pour, so it is judged against "
             f"another pour of the main bed's size (`{FLOOR_SERIES['big']}` against main), which moves every "
             "impact whatever the bed's size. The tables after it give every observable against the twins.",
             "",
@@ -194,12 +201,14 @@ def convergence_section(obs: pd.DataFrame, out: Path) -> list[str]:
                 "mean_difference": "unit of the observable (dem_arms.OBSERVABLES)",
                 "max_abs_difference": "unit of the observable",
                 "floor": "unit of the observable (largest |A0 - Earth| of the regime)",
+                "dt_ratio": "- (the series' time step over the reference's, median over the pairs)",
             },
         )
         n_ok = int(table["within_floor"].sum())
+        ref_series = REFERENCE_SERIES.get(series, "main")
         md += [
-            f"`{series}`: {text}. Paired against the main series at the same release points; each difference is "
-            "judged against the regime's chaos floor, the largest |A0 - Earth| of the main series (the null "
+            f"`{series}`: {text}. Paired against the `{ref_series}` series at the same release points; each "
+            f"difference is judged against the regime's chaos floor, the largest |A0 - Earth| of `{ref_series}` (the null "
             "control's twins, which solve the same scaled equations): a rerun with a smaller step cannot agree "
             f"better than chaos allows. {n_ok} of {len(table)} rows lie within the floor.",
             "",
@@ -403,15 +412,29 @@ def findings_section(claims: pd.DataFrame, ref: dict, obs: pd.DataFrame | None) 
     cells = dem_traj_cells(ref)
     n = int((cells["outcome"] != "missing").sum())
     md.append(f"- **Fig. DEM_traj**: {n} of its 27 impacts are in the bundle (section 4 lists the rest).")
-    if obs is not None and len(obs) and "series" in obs and (obs["series"] == "dt2").any():
+    if obs is not None and len(obs) and "series" in obs and obs["series"].isin(STEP_SERIES).any():
         sound = obs[~obs.get("failed", pd.Series(False, index=obs.index)).astype(bool)]
-        conv = step_convergence(sound, series="dt2")
+        conv = pd.concat(
+            [step_convergence(sound, series=s).assign(series=s) for s in STEP_SERIES], ignore_index=True
+        )
+        # A cell whose step was not halved (a dt2 Bond-matched cell) tests nothing.
+        untested = conv[conv["dt_ratio"] > STEP_RATIO_MAX] if "dt_ratio" in conv else conv.iloc[:0]
+        conv = conv.drop(untested.index)
         bad = conv[~conv["within_floor"]]
         where = sorted(
-            {f"{r.arm} {r.gravity}{' Bond-matched' if r.bennu_gamma_s > 0 else ''}" for r in bad.itertuples()}
+            {
+                f"{r.series} {r.arm} {r.gravity}{' Bond-matched' if r.bennu_gamma_s > 0 else ''}"
+                for r in bad.itertuples()
+            }
         )
+        skipped = {f"{r.series} {r.arm} {r.gravity}" for r in untested.itertuples()}
         md.append(
             f"- **Time step**: halving it keeps {int(conv['within_floor'].sum())} of {len(conv)} compared "
-            f"quantities within the chaos floor (section 9); outside it: {', '.join(where) or 'none'}."
+            f"quantities within the chaos floor (section 9); outside it: {', '.join(where) or 'none'}"
+            + (
+                f"; {len(skipped)} cells ran at the reference step and are no test (section 9)."
+                if skipped
+                else "."
+            )
         )
     return md

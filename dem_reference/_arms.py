@@ -58,6 +58,7 @@ __all__ = [
     "ARM_PLAN_LENGTH",
     "ARM_PLAN_STIFFEN",
     "ARM_PLAN_DT2",
+    "ARM_PLAN_DT2K",
     "ARM_PLAN_LENGTH_FIXED",
     "BUNDLED_DECK",
     "ARM_PLAN_BIG",
@@ -292,6 +293,23 @@ ARM_PLAN_DT2 = replace(
     plates=(),
     impact_numerics=replace(ARM_PLAN.numerics, steps_per_collision=2 * ARM_PLAN.numerics.steps_per_collision),
 )
+#: Time-step convergence where cohesion sets the step. In a Bond-matched bed the step is the
+#: cohesive kick's (`Numerics.max_kick`), not the elastic collision's, so `dt2` (which halves
+#: the elastic rule only) ran its Bond-matched cells at the main series' own step: reruns,
+#: not a test. This series halves both rules, so the step is half the main series' whichever
+#: sets it, at four of the `n16` series' release points and on its beds (deck 6: deck-5
+#: stages are looked up, never computed), so it is paired against `n16`.
+ARM_PLAN_DT2K = replace(
+    ARM_PLAN_DT2,
+    name="dt2k",
+    cells=(("A0", "moon", 0.1), ("A4", "moon", 0.1)),
+    deck=None,
+    impact_numerics=replace(
+        ARM_PLAN.numerics,
+        steps_per_collision=2 * ARM_PLAN.numerics.steps_per_collision,
+        max_kick=ARM_PLAN.numerics.max_kick / 2,
+    ),
+)
 #: The paper's own arm at Bennu (Fig. DEM_traj's Bennu member, as an ensemble): the paper's
 #: law and its 10 s ramp and 70 s relaxation, Bo = inf then Bond-matched. Pi_E is 1.5e5 times
 #: Earth's: about 1 core-hour an impact here (`drft dem arms --series bennu --plan`).
@@ -332,6 +350,7 @@ ARM_PLANS: tuple[ArmPlan, ...] = (
     ARM_PLAN_LENGTH,
     ARM_PLAN_STIFFEN,
     ARM_PLAN_DT2,
+    ARM_PLAN_DT2K,
     ARM_PLAN_LENGTH_FIXED,
     ARM_PLAN_BIG,
     ARM_PLAN_BENNU,

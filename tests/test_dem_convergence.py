@@ -110,10 +110,10 @@ def test_the_summary_judges_each_cell_on_depth_distance_and_outcomes_against_its
     lines = text.splitlines()
     assert len(lines) == 2 + 4 + 2
     assert (
-        "| dt2 | earth | earth | inf | 3 (1) | +0.02, 0.10 (0.20) | +0.50, 0.50 (1.00) | 0 of 3 (0.25) |"
+        "| dt2 (main) | earth | earth | inf | - | 3 (1) | +0.02, 0.10 (0.20) | +0.50, 0.50 (1.00) | 0 of 3 (0.25) |"
         in text
     )
-    assert "| dt2 | A0 | moon | inf | 0 (0) | not computed |" in text
+    assert "| dt2 (main) | A0 | moon | inf | | 0 (0) | not computed |" in text
     assert lines[-1] == (
         "1 of 3 computed cells lie within their floor in depth, distance and outcomes; 1 runs failed their "
         "audit; not computed: dt2 A0 moon."
@@ -159,9 +159,84 @@ def test_the_reports_section_leads_with_the_summary_only_when_a_series_exists(tm
     ]
     obs = pd.DataFrame(rows)
     md = "\n".join(convergence_section(obs, tmp_path))
-    assert "| dt2 | earth | earth | inf | 4 (0) |" in md
+    assert "| dt2 (main) | earth | earth | inf | - | 4 (0) |" in md
     assert "not computed: " in md and (tmp_path / "convergence_dt2.csv").is_file()
-    assert md.index("| series | arm |") < md.index("| arm | gravity | bennu_gamma_s | observable |")
+    assert md.index("| series (vs) | arm |") < md.index("| arm | gravity | bennu_gamma_s | observable |")
     only_main = "\n".join(convergence_section(obs[obs["series"] == "main"], tmp_path))
-    assert "| series | arm |" not in only_main
+    assert "| series (vs) | arm |" not in only_main
     assert "`dt2` (time step halved" in only_main and "not computed" in only_main
+
+
+def test_a_step_series_cell_whose_step_was_not_halved_tests_nothing():
+    """The time step of each pair is read from the runs: a `dt2` cell run at the reference's
+    own step (a Bond-matched cell, whose step the cohesive kick sets) is listed as no test,
+    never as converged, however small its differences; `dt2k` is paired against `n16`, whose
+    twins give its floor."""
+
+    def cell(series, arm, gravity, depths, dt, gb=0.1):
+        return [
+            {**r, "bennu_gamma_s": gb, "dt": dt} for r in _cell(series, arm, gravity, depths, (5.0,) * 4, FS)
+        ]
+
+    rows = [
+        *cell("main", "earth", "earth", (0.5,) * 4, 2e-7),
+        *cell("main", "A0", "moon", (0.5, 0.52, 0.5, 0.5), 6e-7),
+        *cell("dt2", "earth", "earth", (0.5,) * 4, 2e-7),
+        *cell("n16", "earth", "earth", (0.6,) * 4, 2e-7),
+        *cell("n16", "A0", "moon", (0.6, 0.9, 0.6, 0.6), 6e-7),
+        *cell("dt2k", "earth", "earth", (0.7, 0.6, 0.6, 0.6), 1e-7),
+    ]
+    summary = convergence_summary(pd.DataFrame(rows)).set_index("series")
+    same = summary.loc["dt2"]
+    assert same["dt_ratio"] == pytest.approx(1.0) and not same["step_tested"] and not same["within"]
+    assert same["depth"] == 0.0 and same["depth_floor"] == pytest.approx(0.02)
+    half = summary.loc["dt2k"]
+    assert half["dt_ratio"] == pytest.approx(0.5) and half["step_tested"]
+    # Against n16 (0.6 a everywhere), with n16's twins (0.3 a apart) as the floor.
+    assert (
+        half["depth"] == pytest.approx(0.1) and half["depth_floor"] == pytest.approx(0.3) and half["within"]
+    )
+    text = convergence_markdown(pd.DataFrame(rows))
+    assert "| dt2 (main) | earth | earth | matched (0.1) | 1.00 | 4 (0) |" in text
+    assert text.splitlines()[-1] == (
+        "1 of 1 computed cells lie within their floor in depth, distance and outcomes; 0 runs failed their "
+        "audit; 1 cells of dt2 ran at the reference step (dt / dt_ref above 0.75: cohesion's kick, not the "
+        "collision, sets a Bond-matched step) and test nothing."
+    )
+    assert text.count("| no test: step not halved |") == 1
+
+
+def test_the_step_series_halve_the_step_they_are_meant_to():
+    """From the plans themselves: `dt2k` runs every Bond-matched impact at exactly half its
+    reference's step, while `dt2` halves the Bo = inf step only (the cohesive kick sets the
+    Bond-matched one), as its bundled runs record."""
+    import dem_reference as dem
+    from analysis.dem_convergence import REFERENCE_SERIES, STEP_SERIES
+    from dem_reference._cost import _stage_g
+    from dem_reference._impact import impact_time_step
+
+    def steps(series):
+        out = {}
+        for label, call in dem.arm_tasks(series=(series,)):
+            if call.fn.__name__ != "run_impact":
+                continue
+            g, gamma_s = _stage_g(call)
+            bed, numerics, spec = call.args[:3]
+            key = label.removesuffix(f" series {series}")
+            out[key] = impact_time_step(bed, numerics, spec, g, gamma_s)
+        return out
+
+    for series in STEP_SERIES:
+        mine, ref = steps(series), steps(REFERENCE_SERIES[series])
+        assert mine and set(mine) <= set(ref)
+        for label, dt in mine.items():
+            cohesive = "bennu-gamma 0.0 " not in label
+            want = 1.0 if (series == "dt2" and cohesive) else 0.5
+            assert dt / ref[label] == pytest.approx(want, rel=1e-12), (series, label)
+    runs = dem.load_reference(dem.DATA_DIR)["arm_runs"]
+    dt2 = runs[runs["series"] == "dt2"].merge(
+        runs[runs["series"] == "main"], on=["arm", "gravity", "bennu_gamma_s", "location"], suffixes=("", "_main")
+    )
+    ratio = dt2["dt"] / dt2["dt_main"]
+    assert ratio[dt2["bennu_gamma_s"] > 0].to_numpy() == pytest.approx(1.0)
+    assert ratio[dt2["bennu_gamma_s"] == 0].to_numpy() == pytest.approx(0.5)

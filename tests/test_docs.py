@@ -62,7 +62,10 @@ def test_readme_dem_traj_table_is_the_bundles():
     # The convergence table: one row per cell of each convergence series the bundle holds.
     conv = text.partition(gen.CONV_START)[2].partition(gen.CONV_END)[0]
     rows = [ln for ln in conv.splitlines() if ln.startswith("| ")][1:]
-    assert rows and {r.split(" | ")[0] for r in rows} == {"| dt2", "| big"}
+    from analysis.dem_convergence import CONVERGENCE_SERIES, REFERENCE_SERIES
+
+    want = {f"| {s} ({REFERENCE_SERIES[s]})" for s in CONVERGENCE_SERIES}
+    assert rows and {r.split(" | ")[0] for r in rows} == want
 
 
 @pytest.mark.parametrize("path", [README, *DOCS], ids=lambda p: p.relative_to(ROOT).as_posix())
