@@ -235,7 +235,9 @@ def test_the_step_series_halve_the_step_they_are_meant_to():
             assert dt / ref[label] == pytest.approx(want, rel=1e-12), (series, label)
     runs = dem.load_reference(dem.DATA_DIR)["arm_runs"]
     dt2 = runs[runs["series"] == "dt2"].merge(
-        runs[runs["series"] == "main"], on=["arm", "gravity", "bennu_gamma_s", "location"], suffixes=("", "_main")
+        runs[runs["series"] == "main"],
+        on=["arm", "gravity", "bennu_gamma_s", "location"],
+        suffixes=("", "_main"),
     )
     ratio = dt2["dt"] / dt2["dt_main"]
     assert ratio[dt2["bennu_gamma_s"] > 0].to_numpy() == pytest.approx(1.0)
