@@ -193,6 +193,22 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     )
     _compute_options(pd_, "pad impacts", "the bundled pad folder", ranks_of="pad")
     _plan_option(pd_)
+    b = dsub.add_parser(
+        "bundle-beds",
+        help="bundle finished beds of the cache, restored instead of recomputed",
+        description="Bundle finished bed stages of the stage cache (their folder names, e.g. "
+        "relax-15b5bf1131b494e7) as states in dem_reference/data/states/: a cache that lacks such a "
+        "stage restores it, checked as a cached stage is (parameters, seal, checksums), instead of "
+        "computing it. For beds that take hours (a Bennu bed at the paper's stiffness).",
+    )
+    b.add_argument("stages", nargs="+", metavar="STAGE", help="a bed stage folder name in the cache")
+    b.add_argument(
+        "--cache",
+        type=Path,
+        default=None,
+        help="stage cache folder (default $DRFT_DEM_CACHE or ~/.cache/drft/dem)",
+    )
+    b.add_argument("--out", type=Path, default=None, help="states folder (default: the bundled one)")
     s = dsub.add_parser("summary", help="list the bundled runs", description="List the bundled DEM runs.")
     s.add_argument("--data", type=Path, default=None, help="reference folder (default: the bundled one)")
     s.add_argument(
@@ -622,7 +638,20 @@ def _dem(args) -> int:
         return _reference(args, only=("control",))
     if args.dem_command == "map":
         return _map(args)
+    if args.dem_command == "bundle-beds":
+        return _bundle_beds(args)
     return _summary(args)
+
+
+def _bundle_beds(args) -> int:
+    import dem_reference as dem
+    from dem_reference._cache import cache_root
+
+    root = args.cache if args.cache is not None else cache_root()
+    for name in args.stages:
+        path = dem.bundle_state(Path(root) / name, args.out)
+        _log(f"bundled {name}: {path} ({path.stat().st_size / 1e3:.0f} kB)")
+    return 0
 
 
 HANDLERS: dict = {"dem": _dem}

@@ -86,6 +86,7 @@ from ._pipeline import (
     surface_profile,
 )
 from ._reference import DATA_DIR, REFERENCE_PLAN, ReferencePlan, plan_tasks, run_reference
+from ._states import STATES_DIR, bundle_state, bundled_states
 from ._summary import (
     SURFACE_CONTACT_HEIGHT,
     impact_outcome,
@@ -160,6 +161,9 @@ __all__ = [
     "plan_tasks",
     "run_dask",
     "run_serial",
+    "STATES_DIR",
+    "bundle_state",
+    "bundled_states",
     "export_reference",
     "hertz_collision_time",
     "impact_outcome",

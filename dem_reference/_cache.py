@@ -43,6 +43,7 @@ from pathlib import Path
 from . import _decks as D
 from ._engine import DemError, _last_step, run_deck
 from ._params import as_record, check_ranks, stable_hash
+from ._states import BED_KINDS, restore_state
 
 __all__ = [
     "Stage",
@@ -507,6 +508,18 @@ def _stage(
             _unfinished_reason(root / f".{kind}-{key}.tmp-run")
             or _failed_reason(root / f".{kind}-{key}.failed"),
         )
+    # A bed bundled with the package (`_states`) is restored rather than recomputed, if it
+    # passes the same check a cached stage does; this holds for earlier deck versions too.
+    if kind in BED_KINDS:
+        try:
+            _make_root(root)
+        except OSError as exc:
+            raise DemError(f"cannot write the DEM cache {root}: {exc.strerror or exc}") from None
+        restored = restore_state(kind, key, root, record)
+        if restored is not None:
+            info, problem = check_stage(restored, record)
+            if problem is None:
+                return Stage(kind, key, restored, info)
     if deck_version != D.DECK_VERSION:
         raise StageMissing(
             f"{kind}-{key}",
