@@ -166,7 +166,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         default=None,
         metavar="NAME",
         help="just these series of dem_reference.ARM_PLANS (main, seed2, L2r, Eramp, dt2, dt2k, L2r6, big, "
-        "bennu, n16); default: all",
+        "bennu, n16, plates6); default: all",
     )
     a.add_argument(
         "--only",

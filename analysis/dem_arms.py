@@ -134,6 +134,7 @@ SERIES_TEXT = {
     "dt2k": "time step halved whichever rule sets it (deck 6, the n16 beds)",
     "big": "the paper's 6900-grain bed",
     "n16": "16 release points, fixed layer at rest (deck 6)",
+    "plates6": "the plate drags again at deck 6, audited",
 }
 
 #: Cells of the experiment: (series, arm, gravity, Bennu gamma_s).

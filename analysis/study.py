@@ -183,9 +183,15 @@ def compute_study(
     series = [(ref["plate_runs"], ref["plate_records"], ref["beds"], "")]
     apr = ref.get("arm_plate_runs", pd.DataFrame())
     if len(apr):
-        for arm, runs in apr.groupby("arm", sort=False):
-            series.append((runs, ref["arm_plate_records"], ref["arm_beds"], f" ({arm} bed)"))
+        apr = apr if "series" in apr else apr.assign(series="main")
+        for (name, arm), runs in apr.groupby(["series", "arm"], sort=False):
+            # Each plate series is its own fit: `main` (deck 5, before the audit) and
+            # `plates6` (the same drags at deck 6, audited) are never pooled.
+            tag = f" ({arm} bed)" if name == "main" else f" ({arm} bed, {name})"
+            series.append((runs, ref["arm_plate_records"], ref["arm_beds"], tag))
     for pr, rec, beds, tag in series:
+        # A drag whose audit failed is no evidence: it enters no fit.
+        pr = pr[~dem.audit_failed(pr)] if len(pr) else pr
         for (grav, gs), runs in pr.groupby(["gravity", "gamma_s"]) if len(pr) else []:
             bed = beds[beds["bed_id"] == runs["bed_id"].iloc[0]] if len(beds) else beds
             packing = float(bed["packing_fraction"].iloc[0]) if len(bed) else drft.PACKING_FRACTION

@@ -59,6 +59,7 @@ __all__ = [
     "ARM_PLAN_STIFFEN",
     "ARM_PLAN_DT2",
     "ARM_PLAN_DT2K",
+    "ARM_PLAN_PLATES",
     "ARM_PLAN_LENGTH_FIXED",
     "BUNDLED_DECK",
     "ARM_PLAN_BIG",
@@ -344,6 +345,11 @@ ARM_PLAN_N16 = replace(
     deck=None,
 )
 
+#: The main series' plate drags (alpha and lambda in the paper's Moon bed, A4, Bo = inf) again
+#: at this code's deck, with the stage audit: the main series is pinned to deck 5, whose
+#: plates predate the audit (`unaudited`), on the bed the `n16` series' A4 Moon impacts use.
+ARM_PLAN_PLATES = replace(ARM_PLAN, name="plates6", cells=(), deck=None)
+
 ARM_PLANS: tuple[ArmPlan, ...] = (
     ARM_PLAN,
     ARM_PLAN_SEED,
@@ -355,6 +361,7 @@ ARM_PLANS: tuple[ArmPlan, ...] = (
     ARM_PLAN_BIG,
     ARM_PLAN_BENNU,
     ARM_PLAN_N16,
+    ARM_PLAN_PLATES,
 )
 
 
