@@ -36,6 +36,7 @@ __all__ = [
     "CONTOUR_UNITS",
     "contour_trajectories",
     "depth_runout_sweep",
+    "plate_calibration",
 ]
 
 #: Units of `contour_trajectories`' table.
@@ -127,6 +128,80 @@ def _bond_text(frame: pd.DataFrame, column: str) -> pd.DataFrame:
     return frame.assign(**{column: [f"{b:.4g}" for b in frame[column]]})
 
 
+def plate_calibration(ref: dict) -> tuple[pd.DataFrame, dict]:
+    """alpha and lambda fitted to every plate series of the bundle (`fitting.fit_plate`):
+    the reference's (the Earth bed every arm starts from) and each arm series' own (the
+    paper's Moon bed, A4), one fit per (series, arm, gravity, gamma_s), never pooled across
+    series; drags whose audit failed (`dem_reference.audit_failed`) enter no fit.
+
+    Returns:
+        (the calibration table: `gravity` (the bed, with its arm and series where not the
+        reference's, e.g. "moon (A4 bed)", "moon (A4 bed, plates6)"), `gamma_s` [J/m^2],
+        `alpha_x_N_cm3`, `alpha_z_N_cm3` [N/cm^3] and errors, `c_x_Pa` [Pa], `lambda` [-],
+        `zeta_li2013_N_m3` [N/m^3], `runs`; the fits by "<gravity>, gamma_s = <g> J/m^2",
+        each with its `bed_id`).
+    """
+    from . import fitting
+
+    rows, plate_fits = [], {}
+    # The reference's plate series (the Earth bed every arm starts from) and the arms' own
+    # (in the paper's Moon bed, A4).
+    series = [(ref["plate_runs"], ref["plate_records"], ref["beds"], "")]
+    apr = ref.get("arm_plate_runs", pd.DataFrame())
+    if len(apr):
+        apr = apr if "series" in apr else apr.assign(series="main")
+        for (name, arm), runs in apr.groupby(["series", "arm"], sort=False):
+            # Each plate series is its own fit: `main` (deck 5, before the audit) and
+            # `plates6` (the same drags at deck 6, audited) are never pooled.
+            tag = f" ({arm} bed)" if name == "main" else f" ({arm} bed, {name})"
+            series.append((runs, ref["arm_plate_records"], ref["arm_beds"], tag))
+    for pr, rec, beds, tag in series:
+        # A drag whose audit failed is no evidence: it enters no fit.
+        pr = pr[~dem.audit_failed(pr)] if len(pr) else pr
+        for (grav, gs), runs in pr.groupby(["gravity", "gamma_s"]) if len(pr) else []:
+            bed = beds[beds["bed_id"] == runs["bed_id"].iloc[0]] if len(beds) else beds
+            packing = float(bed["packing_fraction"].iloc[0]) if len(bed) else drft.PACKING_FRACTION
+            f = fitting.fit_plate(runs, rec, rho_c=packing * drft.GRAIN_DENSITY)
+            f["bed_id"] = runs["bed_id"].iloc[0]
+            plate_fits[f"{grav}{tag}, gamma_s = {gs:g} J/m^2"] = f
+            rows.append(
+                {
+                    "gravity": f"{grav}{tag}",
+                    "gamma_s": float(gs),
+                    "alpha_x_N_cm3": f["alpha_x"] / 1e6,
+                    "alpha_x_err": f["alpha_x_err"] / 1e6,
+                    "alpha_z_N_cm3": f["alpha_z"] / 1e6,
+                    "alpha_z_err": f["alpha_z_err"] / 1e6,
+                    "c_x_Pa": f.get("c_x", 0.0),
+                    "c_x_err": f.get("c_x_err", 0.0),
+                    "alpha_method": f.get("alpha_method", ""),
+                    "lambda": f["lambda"],
+                    "lambda_err": f["lambda_err"],
+                    "zeta_li2013_N_m3": f["zeta_li2013"],
+                    "runs": len(runs),
+                }
+            )
+    table = pd.DataFrame(
+        rows,
+        columns=[
+            "gravity",
+            "gamma_s",
+            "alpha_x_N_cm3",
+            "alpha_x_err",
+            "alpha_z_N_cm3",
+            "alpha_z_err",
+            "c_x_Pa",
+            "c_x_err",
+            "alpha_method",
+            "lambda",
+            "lambda_err",
+            "zeta_li2013_N_m3",
+            "runs",
+        ],
+    )
+    return table, plate_fits
+
+
 def compute_study(
     *, quick: bool = False, data_dir: Path | None = None, log: Callable[[str], None] = print
 ) -> Study:
@@ -177,64 +252,9 @@ def compute_study(
             suffixes=("_dem", "_drft"),
         )
 
-    rows, plate_fits = [], {}
-    # The reference's plate series (the Earth bed every arm starts from) and the arms' own
-    # (in the paper's Moon bed, A4).
-    series = [(ref["plate_runs"], ref["plate_records"], ref["beds"], "")]
-    apr = ref.get("arm_plate_runs", pd.DataFrame())
-    if len(apr):
-        apr = apr if "series" in apr else apr.assign(series="main")
-        for (name, arm), runs in apr.groupby(["series", "arm"], sort=False):
-            # Each plate series is its own fit: `main` (deck 5, before the audit) and
-            # `plates6` (the same drags at deck 6, audited) are never pooled.
-            tag = f" ({arm} bed)" if name == "main" else f" ({arm} bed, {name})"
-            series.append((runs, ref["arm_plate_records"], ref["arm_beds"], tag))
-    for pr, rec, beds, tag in series:
-        # A drag whose audit failed is no evidence: it enters no fit.
-        pr = pr[~dem.audit_failed(pr)] if len(pr) else pr
-        for (grav, gs), runs in pr.groupby(["gravity", "gamma_s"]) if len(pr) else []:
-            bed = beds[beds["bed_id"] == runs["bed_id"].iloc[0]] if len(beds) else beds
-            packing = float(bed["packing_fraction"].iloc[0]) if len(bed) else drft.PACKING_FRACTION
-            f = fitting.fit_plate(runs, rec, rho_c=packing * drft.GRAIN_DENSITY)
-            f["bed_id"] = runs["bed_id"].iloc[0]
-            plate_fits[f"{grav}{tag}, gamma_s = {gs:g} J/m^2"] = f
-            rows.append(
-                {
-                    "gravity": f"{grav}{tag}",
-                    "gamma_s": float(gs),
-                    "alpha_x_N_cm3": f["alpha_x"] / 1e6,
-                    "alpha_x_err": f["alpha_x_err"] / 1e6,
-                    "alpha_z_N_cm3": f["alpha_z"] / 1e6,
-                    "alpha_z_err": f["alpha_z_err"] / 1e6,
-                    "c_x_Pa": f.get("c_x", 0.0),
-                    "c_x_err": f.get("c_x_err", 0.0),
-                    "alpha_method": f.get("alpha_method", ""),
-                    "lambda": f["lambda"],
-                    "lambda_err": f["lambda_err"],
-                    "zeta_li2013_N_m3": f["zeta_li2013"],
-                    "runs": len(runs),
-                }
-            )
+    ours, plate_fits = plate_calibration(ref)
     paper = fitting.PAPER_ALPHA_LAMBDA.rename(
         columns={"alpha_x_N_cm3": "paper_alpha_x", "alpha_z_N_cm3": "paper_alpha_z", "lambda": "paper_lambda"}
-    )
-    ours = pd.DataFrame(
-        rows,
-        columns=[
-            "gravity",
-            "gamma_s",
-            "alpha_x_N_cm3",
-            "alpha_x_err",
-            "alpha_z_N_cm3",
-            "alpha_z_err",
-            "c_x_Pa",
-            "c_x_err",
-            "alpha_method",
-            "lambda",
-            "lambda_err",
-            "zeta_li2013_N_m3",
-            "runs",
-        ],
     )
     tt = (
         fitting.tensile_table(ref["tensile_runs"])

@@ -195,3 +195,28 @@ def test_tensile_table_joins_speeds_and_refuses_a_compressive_peak():
     assert t.loc[1.0, "sigma_dem_err"] == pytest.approx(2.0)
     assert bool(t.loc[1.0, "speed_independent"]) is True
     assert t.loc[1.0, "runs"] == 2
+
+
+def test_the_calibration_fits_each_plate_series_apart_and_skips_failed_drags():
+    """From the bundled arm plates: a second series of the same drags is its own row (never
+    pooled with the first), and a drag whose audit failed enters no fit."""
+    import dem_reference as dem
+    from analysis.study import plate_calibration
+
+    ref = dem.load_reference(dem.DATA_DIR)
+    base, fits = plate_calibration(ref)
+    moon = base.set_index("gravity").loc["moon (A4 bed)"]
+    assert moon["runs"] == len(ref["arm_plate_runs"]) == 6
+    assert fits["moon (A4 bed), gamma_s = 0 J/m^2"]["bed_id"] == ref["arm_plate_runs"]["bed_id"].iloc[0]
+
+    apr = ref["arm_plate_runs"]
+    again = apr.assign(series="plates6", run_id=apr["run_id"] + "-6")
+    again.loc[again.index[-1], "audit"] = "overlap"
+    recs = ref["arm_plate_records"]
+    recs6 = recs.assign(run_id=recs["run_id"] + "-6")
+    both = {**ref, "arm_plate_runs": pd.concat([apr, again]), "arm_plate_records": pd.concat([recs, recs6])}
+    table, _ = plate_calibration(both)
+    by = table.set_index("gravity")
+    assert by.loc["moon (A4 bed)", "runs"] == 6 and by.loc["moon (A4 bed, plates6)", "runs"] == 5
+    # The same drags give the same alpha; the fast drag left out moves lambda only.
+    assert by.loc["moon (A4 bed, plates6)", "alpha_x_N_cm3"] == pytest.approx(moon["alpha_x_N_cm3"], rel=1e-9)
