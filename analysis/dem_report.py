@@ -161,6 +161,22 @@ def audit_section(ref: dict, out: Path) -> list[str]:
             "",
             _md(rise),
         ]
+        d5 = (
+            sampled[(sampled["series"] == "dt2") & (sampled["deck"] == 5)]
+            if "deck" in sampled
+            else sampled.iloc[:0]
+        )
+        if len(d5):
+            over = d5[d5["energy_gain"] > th.energy_gain_max]
+            md += [
+                "",
+                f"What a `start-end` audit cannot see: the deck-5 `dt2` reruns, audited at every step, rise by up to "
+                f"{d5['energy_gain'].max():.3f} release energies, {len(over)} of {len(d5)} above the threshold (in "
+                + (", ".join(sorted({f"{r.arm} {r.gravity}" for r in over.itertuples()})) or "no cell")
+                + "), while their own end is below their start. The deck-5 series audited `start-end` (main, "
+                "seed2, Eramp) may carry such rises unseen; the claims rest on the largest ensemble of the "
+                "paper's setup, the deck-6 `n16` cells where they exist (section 8).",
+            ]
     return md
 
 
