@@ -502,24 +502,21 @@ def _stage(
             raise StageMissing(f"{kind}-{key}", problem)
         aside = root / f".{kind}-{key}.corrupt-{uuid.uuid4().hex[:8]}"
         final.rename(aside)
+    # A bed bundled with the package (`_states`) is restored rather than recomputed, if it
+    # passes the same check a cached stage does; this holds for earlier deck versions too,
+    # and under `lookup_only`: unpacking computes nothing, so a plan prices such a bed at 0.
+    if kind in BED_KINDS:
+        restored = restore_state(kind, key, root, record)
+        if restored is not None:
+            info, problem = check_stage(restored, record)
+            if problem is None:
+                return Stage(kind, key, restored, info)
     if _LOOKUP_ONLY.get():
         raise StageMissing(
             f"{kind}-{key}",
             _unfinished_reason(root / f".{kind}-{key}.tmp-run")
             or _failed_reason(root / f".{kind}-{key}.failed"),
         )
-    # A bed bundled with the package (`_states`) is restored rather than recomputed, if it
-    # passes the same check a cached stage does; this holds for earlier deck versions too.
-    if kind in BED_KINDS:
-        try:
-            _make_root(root)
-        except OSError as exc:
-            raise DemError(f"cannot write the DEM cache {root}: {exc.strerror or exc}") from None
-        restored = restore_state(kind, key, root, record)
-        if restored is not None:
-            info, problem = check_stage(restored, record)
-            if problem is None:
-                return Stage(kind, key, restored, info)
     if deck_version != D.DECK_VERSION:
         raise StageMissing(
             f"{kind}-{key}",

@@ -100,10 +100,11 @@ def restore_state(kind: str, key: str, root: Path, record: dict, states: Path | 
     """Restore the bundled state of stage `<kind>-<key>` into the cache `root`, if one is
     bundled and it passes `check_stage` against `record` (the parameters the caller hashes).
 
-    The archive is unpacked into a private folder of `root` (flat files only: no paths,
-    links or devices) and renamed into place once checked, so the cache never holds a part
-    of it. Returns the stage's folder, or None: no state bundled, or the state failed its
-    check (it is then discarded, and the caller computes the stage).
+    The archive is unpacked into a private folder of `root` (made if missing; flat files
+    only: no paths, links or devices) and renamed into place once checked, so the cache
+    never holds a part of it. Returns the stage's folder, or None: no state bundled, the
+    state failed its check (it is then discarded, and the caller computes the stage), or
+    the cache cannot be written (the caller's own write then says why).
     """
     from ._cache import check_stage
 

@@ -36,10 +36,14 @@ def test_a_bundled_bed_is_restored_whole_and_checked(tiny_earth_bed, tmp_path, m
         assert (got.path / name).read_bytes() == (stage.path / name).read_bytes()
     # Nothing of the unpacking is left beside it.
     assert sorted(p.name for p in root.iterdir()) == [stage.path.name]
-    # Under lookup_only (an export) nothing is restored: the cache stays as it is.
-    other = tmp_path / "export-cache"
+    # Under lookup_only (a plan, an export) too: unpacking computes nothing, so a plan finds
+    # the bed and prices it at 0; without a bundled state the stage is missing.
+    other = tmp_path / "plan-cache"
+    with lookup_only():
+        assert dem.settle_bed(bed, num, g=9.81, root=other).info == stage.info
+    monkeypatch.setattr(_states, "STATES_DIR", tmp_path / "no-states")
     with lookup_only(), pytest.raises(StageMissing):
-        dem.settle_bed(bed, num, g=9.81, root=other)
+        dem.settle_bed(bed, num, g=9.81, root=tmp_path / "empty")
 
 
 def test_a_damaged_state_is_discarded(tiny_earth_bed, tmp_path):
