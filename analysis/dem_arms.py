@@ -326,7 +326,8 @@ def arm_observables(runs: pd.DataFrame, traj: pd.DataFrame, *, sensitivity: bool
     """Per impact of the arms export: outcome, its threshold margin and the scaled
     observables (`OBSERVABLES`, `DIAGNOSTICS`), with `series` (the bed: `main`, or a
     replication such as `seed2`, `L2r`), `arm`, `gravity`, `bennu_gamma_s` [J/m^2],
-    `location` [-], the time step `dt` [s], the audit record (`dem_reference.AUDIT_COLUMNS`,
+    `location` [-], the time step `dt` [s], the out-of-plane length `length` [m], the grains'
+    `youngs_modulus` [Pa], the audit record (`dem_reference.AUDIT_COLUMNS`,
     where the export has it) and:
 
     - `failed`: the run's audit failed (`audit_failed`); its `outcome` is `failed`, and it
@@ -380,6 +381,8 @@ def arm_observables(runs: pd.DataFrame, traj: pd.DataFrame, *, sensitivity: bool
                 "pi_e": float(r["pi_e"]),
                 "pi_eta": float(r["pi_eta"]),
                 "dt": float(r["dt"]) if "dt" in r.index else math.nan,
+                "length": float(r["length"]) if "length" in r.index else math.nan,
+                "youngs_modulus": float(r["youngs_modulus"]) if "youngs_modulus" in r.index else math.nan,
             }
         )
     obs = pd.DataFrame(rows)

@@ -24,6 +24,7 @@ from .dem_arms import OBSERVABLES
 __all__ = [
     "CONVERGENCE_SERIES",
     "FLOOR_SERIES",
+    "MIN_STEP_PAIRS",
     "REFERENCE_SERIES",
     "STEP_RATIO_MAX",
     "STEP_SERIES",
@@ -31,12 +32,13 @@ __all__ = [
     "convergence_summary",
     "planned_cells",
     "step_convergence",
+    "step_coverage",
 ]
 
 #: Convergence series of the arms experiment and what they vary, in words.
 CONVERGENCE_SERIES = {
     "dt2": "time step halved where the elastic collision sets it (impacts at dt / 2 on the main series' beds)",
-    "dt2k": "time step halved whichever rule sets it (the Bond-matched cells, on the n16 series' beds)",
+    "dt2k": "time step halved whichever rule sets it (the Bond-matched cells and A4 Moon, on the n16 series' beds)",
     "big": "the paper's 6900-grain bed (2.4 times the width and depth)",
 }
 
@@ -146,6 +148,78 @@ def step_convergence(obs: pd.DataFrame, series: str = "dt2", reference: str | No
             }
         )
     return pd.DataFrame(rows)
+
+
+#: Pairs a regime needs for its time-step test to count (the issue's "at least 4 release points").
+MIN_STEP_PAIRS = 4
+
+
+def _regime(frame: pd.DataFrame) -> pd.DataFrame:
+    """Each run's regime: `L` [m], `gravity`, `cohesion` (cohesionless or cohesive) and `law`
+    (the paper's E, the grains' Young's modulus at Earth, or a scaled E)."""
+    from drft._presets import PAPER_MATERIAL
+
+    if "bennu_gamma_s" in frame:
+        cohesive = frame["bennu_gamma_s"].to_numpy(dtype=float) > 0
+    else:
+        cohesive = np.isfinite(frame["bond_dem"].to_numpy(dtype=float))
+    paper = np.isclose(
+        frame["youngs_modulus"].to_numpy(dtype=float), PAPER_MATERIAL.youngs_modulus, rtol=1e-6
+    )
+    return pd.DataFrame(
+        {
+            "L": frame["length"].to_numpy(dtype=float),
+            "gravity": frame["gravity"].to_numpy(),
+            "cohesion": np.where(cohesive, "cohesive", "cohesionless"),
+            "law": np.where(paper, "paper E", "scaled E"),
+        },
+        index=frame.index,
+    )
+
+
+def step_coverage(obs: pd.DataFrame, reference_runs: pd.DataFrame | None = None) -> pd.DataFrame:
+    """Every regime of the bundle (L, gravity, cohesion, contact law; `_regime`) with its
+    sound runs and whether a time-step test covers it: a cell of a `STEP_SERIES` in that
+    regime whose step was halved (`step_tested`) with at least `MIN_STEP_PAIRS` sound pairs.
+
+    Arguments:
+        obs: per-impact observables of the arms, with `length` [m], `youngs_modulus` [Pa],
+            `dt` [s] and `failed`.
+        reference_runs: the reference's impact runs table (`impact_runs`), whose regimes count
+            too (Fig. DEM_traj's Bennu runs at the paper's E, ...); failed runs left out.
+
+    Returns:
+        One row per regime: `L` [m], `gravity`, `cohesion`, `law`, `runs` (sound runs of the
+        bundle in it), `step_pairs` (most sound pairs of a step-tested cell in it) and
+        `step_tested` (`step_pairs` >= `MIN_STEP_PAIRS`).
+    """
+    from dem_reference import audit_failed
+
+    parts = []
+    if len(obs) and {"length", "youngs_modulus"} <= set(obs.columns):
+        sound = obs[~_failed(obs)]
+        parts.append(_regime(sound))
+    if reference_runs is not None and len(reference_runs):
+        parts.append(_regime(reference_runs[~audit_failed(reference_runs)]))
+    if not parts:
+        return pd.DataFrame(columns=["L", "gravity", "cohesion", "law", "runs", "step_pairs", "step_tested"])
+    all_runs = pd.concat(parts, ignore_index=True)
+    table = (
+        all_runs.groupby(["L", "gravity", "cohesion", "law"], sort=True).size().rename("runs").reset_index()
+    )
+    tested: dict[tuple, int] = {}
+    summary = convergence_summary(obs) if len(obs) else pd.DataFrame()
+    for r in summary.itertuples(index=False) if len(summary) else []:
+        if r.series not in STEP_SERIES or not r.step_tested or r.n == 0:
+            continue
+        cell = obs[(obs["series"] == r.series) & _is(obs, (r.arm, r.gravity, r.bennu_gamma_s))]
+        for k in {tuple(x) for x in _regime(cell).itertuples(index=False)}:
+            tested[k] = max(tested.get(k, 0), int(r.n))
+    table["step_pairs"] = [
+        tested.get(tuple(k), 0) for k in table[["L", "gravity", "cohesion", "law"]].itertuples(index=False)
+    ]
+    table["step_tested"] = table["step_pairs"] >= MIN_STEP_PAIRS
+    return table
 
 
 def planned_cells() -> dict[str, list[tuple[str, str, float]]]:
@@ -258,7 +332,9 @@ def _num(x: float, signed: bool = False) -> str:
 
 
 def convergence_markdown(
-    obs: pd.DataFrame, planned: dict[str, list[tuple[str, str, float]]] | None = None
+    obs: pd.DataFrame,
+    planned: dict[str, list[tuple[str, str, float]]] | None = None,
+    reference_runs: pd.DataFrame | None = None,
 ) -> str:
     """`convergence_summary` as a Markdown table and one generated sentence that reads it:
     per observable the mean of series - main, then the largest |difference| with its floor
@@ -302,6 +378,18 @@ def convergence_markdown(
         )
     if len(missing):
         sentence += "; not computed: " + ", ".join(
-            f"{r.series} {r.arm} {r.gravity}" for r in missing.itertuples()
+            f"{r.series} {r.arm} {r.gravity} {'inf' if r.bennu_gamma_s == 0 else 'matched'}"
+            for r in missing.itertuples()
         )
+    cover = step_coverage(obs, reference_runs)
+    if len(cover):
+        bare = cover[~cover["step_tested"]]
+        sentence += (
+            f". Time step tested (a halved step, at least {MIN_STEP_PAIRS} sound pairs) in "
+            f"{int(cover['step_tested'].sum())} of the bundle's {len(cover)} regimes (L, gravity, cohesion, law)"
+        )
+        if len(bare):
+            sentence += "; untested: " + ", ".join(
+                f"L {r.L:g} m {r.gravity} {r.cohesion} {r.law} ({r.runs} runs)" for r in bare.itertuples()
+            )
     return "\n".join([*lines, "", sentence + "."])

@@ -180,8 +180,12 @@ def audit_section(ref: dict, out: Path) -> list[str]:
     return md
 
 
-def convergence_section(obs: pd.DataFrame, out: Path) -> list[str]:
-    """The time-step (and, when computed, domain) convergence tables of the arms."""
+def convergence_section(
+    obs: pd.DataFrame, out: Path, reference_runs: pd.DataFrame | None = None
+) -> list[str]:
+    """The time-step (and, when computed, domain) convergence tables of the arms, and which
+    regimes of the bundle (the arms and `reference_runs`, the reference's impacts) a
+    time-step test covers."""
     md = ["", "## 9. Numerical convergence: time step and domain", ""]
     if obs is None or obs.empty or "series" not in obs:
         return md + ["No arms observables."]
@@ -199,7 +203,7 @@ def convergence_section(obs: pd.DataFrame, out: Path) -> list[str]:
             f"another pour of the main bed's size (`{FLOOR_SERIES['big']}` against main), which moves every "
             "impact whatever the bed's size. The tables after it give every observable against the twins.",
             "",
-            convergence_markdown(obs, planned_cells()),
+            convergence_markdown(obs, planned_cells(), reference_runs),
             "",
         ]
     for series, text in CONVERGENCE_SERIES.items():

@@ -99,7 +99,7 @@ def render_report(study: Study, claims: pd.DataFrame, out: Path, *, fmt: str = "
     md += tensile_section(study, out, fmt)
     md += inconsistencies_section(study)
     md += arms_section(study, out, fmt)
-    md += dem_report.convergence_section(obs, out)
+    md += dem_report.convergence_section(obs, out, study.ref.get("impact_runs"))
     md += ["", f"Compute time: {study.wall_s:.0f} s."]
     return write_text(out / "report.md", "\n".join(_embed_figures(md, out, fmt)) + "\n")
 

@@ -299,11 +299,12 @@ ARM_PLAN_DT2 = replace(
 #: the elastic rule only) ran its Bond-matched cells at the main series' own step: reruns,
 #: not a test. This series halves both rules, so the step is half the main series' whichever
 #: sets it, at four of the `n16` series' release points and on its beds (deck 6: deck-5
-#: stages are looked up, never computed), so it is paired against `n16`.
+#: stages are looked up, never computed), so it is paired against `n16`. It holds the
+#: paper's arm at the Moon, Bo = inf, too: two of `dt2`'s four there failed the audit (deck 5).
 ARM_PLAN_DT2K = replace(
     ARM_PLAN_DT2,
     name="dt2k",
-    cells=(("A0", "moon", 0.1), ("A4", "moon", 0.1)),
+    cells=(("A0", "moon", 0.1), ("A4", "moon", 0.1), ("A4", "moon", 0.0)),
     deck=None,
     impact_numerics=replace(
         ARM_PLAN.numerics,

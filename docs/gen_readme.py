@@ -36,7 +36,7 @@ def convergence_table() -> str:
 
     ref = dem.load_reference(dem.DATA_DIR)
     obs = arm_observables(ref["arm_runs"], ref["arm_trajectories"], sensitivity=False)
-    return convergence_markdown(obs, planned_cells())
+    return convergence_markdown(obs, planned_cells(), ref["impact_runs"])
 
 
 def _replace(text: str, start: str, end: str, body: str) -> str:

@@ -116,7 +116,7 @@ def test_the_summary_judges_each_cell_on_depth_distance_and_outcomes_against_its
     assert "| dt2 (main) | A0 | moon | inf | | 0 (0) | not computed |" in text
     assert lines[-1] == (
         "1 of 3 computed cells lie within their floor in depth, distance and outcomes; 1 runs failed their "
-        "audit; not computed: dt2 A0 moon."
+        "audit; not computed: dt2 A0 moon inf."
     )
     # Without a convergence series or a plan, nothing to summarise.
     assert convergence_summary(obs[obs["series"] == "main"]).empty
@@ -242,3 +242,46 @@ def test_the_step_series_halve_the_step_they_are_meant_to():
     ratio = dt2["dt"] / dt2["dt_main"]
     assert ratio[dt2["bennu_gamma_s"] > 0].to_numpy() == pytest.approx(1.0)
     assert ratio[dt2["bennu_gamma_s"] == 0].to_numpy() == pytest.approx(0.5)
+
+
+def test_the_regimes_a_step_test_covers():
+    """A regime (L, gravity, cohesion, law) counts as step-tested only through a cell whose
+    step was halved with at least MIN_STEP_PAIRS sound pairs; the reference's runs add their
+    regimes (untested unless an arms cell covers them)."""
+    from analysis.dem_convergence import MIN_STEP_PAIRS, step_coverage
+
+    def cell(series, arm, gravity, dt, gb, e=6.4e10, failed=()):
+        return [
+            {**r, "bennu_gamma_s": gb, "dt": dt, "length": 1.0, "youngs_modulus": e}
+            for r in _cell(series, arm, gravity, (0.5,) * 4, (5.0,) * 4, FS, failed=failed)
+        ]
+
+    rows = [
+        *cell("main", "earth", "earth", 2e-6, 0.0),
+        *cell("main", "A0", "moon", 4e-6, 0.0, e=1e10),
+        *cell("main", "earth", "earth", 2e-7, 0.1),
+        *cell("main", "A0", "moon", 6e-7, 0.1, e=1e10),
+        # Halved at Bo = inf (4 sound pairs), not halved in the cohesive Earth cell.
+        *cell("dt2", "earth", "earth", 1e-6, 0.0),
+        *cell("dt2", "earth", "earth", 2e-7, 0.1),
+        # Halved, but one of four failed: 3 pairs are too few.
+        *cell("dt2", "A0", "moon", 2e-6, 0.0, e=1e10, failed=(0,)),
+    ]
+    ref = pd.DataFrame(
+        {
+            "gravity": ["bennu"],
+            "bond_dem": [9.4e-5],
+            "youngs_modulus": [6.4e10],
+            "length": [1.0],
+            "audit": ["ok"],
+        }
+    )
+    cover = step_coverage(pd.DataFrame(rows), ref).set_index(["gravity", "cohesion", "law"])
+    assert MIN_STEP_PAIRS == 4
+    assert cover.loc[("earth", "cohesionless", "paper E"), "step_tested"]
+    assert cover.loc[("earth", "cohesionless", "paper E"), "step_pairs"] == 4
+    assert not cover.loc[("earth", "cohesive", "paper E"), "step_tested"]
+    moon = cover.loc[("moon", "cohesionless", "scaled E")]
+    assert moon["step_pairs"] == 3 and not moon["step_tested"] and moon["runs"] == 7
+    assert cover.loc[("bennu", "cohesive", "paper E"), "runs"] == 1
+    assert len(cover) == 5 and int(cover["step_tested"].sum()) == 1
