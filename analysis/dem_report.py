@@ -434,13 +434,12 @@ def findings_section(claims: pd.DataFrame, ref: dict, obs: pd.DataFrame | None) 
     md.append(f"- **Fig. DEM_traj**: {n} of its 27 impacts are in the bundle (section 4 lists the rest).")
     if obs is not None and len(obs) and "series" in obs and obs["series"].isin(STEP_SERIES).any():
         sound = obs[~obs.get("failed", pd.Series(False, index=obs.index)).astype(bool)]
-        conv = pd.concat(
-            [step_convergence(sound, series=s).assign(series=s) for s in STEP_SERIES], ignore_index=True
-        )
+        parts = [step_convergence(sound, series=s).assign(series=s) for s in STEP_SERIES]
+        conv = pd.concat([c for c in parts if len(c)], ignore_index=True)
         # A cell whose step was not halved (a dt2 Bond-matched cell) tests nothing.
         untested = conv[conv["dt_ratio"] > STEP_RATIO_MAX] if "dt_ratio" in conv else conv.iloc[:0]
         conv = conv.drop(untested.index)
-        bad = conv[~conv["within_floor"]]
+        bad = conv[~conv["within_floor"].astype(bool)]
         where = sorted(
             {
                 f"{r.series} {r.arm} {r.gravity}{' Bond-matched' if r.bennu_gamma_s > 0 else ''}"

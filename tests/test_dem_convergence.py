@@ -285,3 +285,34 @@ def test_the_regimes_a_step_test_covers():
     assert moon["step_pairs"] == 3 and not moon["step_tested"] and moon["runs"] == 7
     assert cover.loc[("bennu", "cohesive", "paper E"), "runs"] == 1
     assert len(cover) == 5 and int(cover["step_tested"].sum()) == 1
+
+
+def test_the_reports_opening_counts_only_halved_steps():
+    """The report's 'Time step' finding compares the cells whose step was halved; a cell run
+    at its reference's step is named as no test, never counted as within or outside."""
+    from analysis.dem_report import findings_section
+
+    def cell(series, arm, gravity, depths, dt, gb):
+        return [
+            {**r, "bennu_gamma_s": gb, "dt": dt} for r in _cell(series, arm, gravity, depths, (5.0,) * 4, FS)
+        ]
+
+    rows = [
+        *cell("main", "earth", "earth", (0.5,) * 4, 2e-6, 0.0),
+        *cell("main", "A0", "moon", (0.5, 0.7, 0.5, 0.5), 4e-6, 0.0),
+        *cell("main", "earth", "earth", (0.5,) * 4, 2e-7, 0.1),
+        *cell("main", "A0", "moon", (0.5,) * 4, 6e-7, 0.1),
+        *cell("dt2", "earth", "earth", (0.55,) * 4, 1e-6, 0.0),
+        *cell("dt2", "earth", "earth", (0.9,) * 4, 2e-7, 0.1),
+    ]
+    claims = pd.DataFrame(columns=["claim", "verdict"])
+    import dem_reference as dem
+
+    md = "\n".join(findings_section(claims, dem.load_reference(dem.DATA_DIR), pd.DataFrame(rows)))
+    line = next(ln for ln in md.splitlines() if ln.startswith("- **Time step**"))
+    # Every observable and the outcomes of the one halved cell, all within.
+    from analysis.dem_arms import OBSERVABLES
+
+    k = len([c for c in OBSERVABLES if c in rows[0]]) + 1
+    assert f"keeps {k} of {k} compared quantities" in line and "outside it: none" in line
+    assert "1 cells ran at the reference step and are no test" in line
