@@ -43,7 +43,7 @@ from pathlib import Path
 from . import _decks as D
 from ._engine import DemError, _last_step, run_deck
 from ._params import as_record, check_ranks, stable_hash
-from ._states import BED_KINDS, restore_state
+from ._states import BED_KINDS, peek_state, restore_state
 
 __all__ = [
     "Stage",
@@ -75,6 +75,7 @@ _LOCK = ".lock"
 _STOPPED = "stopped.json"
 
 _LOOKUP_ONLY = contextvars.ContextVar("drft_dem_lookup_only", default=False)
+_PEEK_STATES = contextvars.ContextVar("drft_dem_peek_states", default=False)
 
 
 def _failed_reason(folder: Path) -> str | None:
@@ -157,12 +158,17 @@ def current_ranks() -> int:
 
 
 @contextlib.contextmanager
-def lookup_only():
-    """Within this block stages are only looked up in the cache, never computed."""
+def lookup_only(*, bundled_states: bool = False):
+    """Within this block stages are only looked up in the cache, never computed, and the
+    cache is left as it is. `bundled_states=True` (a plan's pricing): a bed the cache lacks
+    but whose state is bundled (`_states`) is found as a stage of its record (its folder
+    not written), since a run would restore it rather than compute it."""
     token = _LOOKUP_ONLY.set(True)
+    peek = _PEEK_STATES.set(bundled_states)
     try:
         yield
     finally:
+        _PEEK_STATES.reset(peek)
         _LOOKUP_ONLY.reset(token)
 
 
@@ -226,8 +232,16 @@ def _read_stage_record(done: Path) -> dict | None:
     """The stage record, or None when it is truncated, not strict JSON, lacks its keys or
     has a wall time that is not a finite number of seconds."""
     try:
-        info = json.loads(done.read_text(encoding="utf-8"), parse_constant=_reject_constant)
-    except (OSError, UnicodeDecodeError, ValueError):  # JSONDecodeError is a ValueError
+        return parse_stage_record(done.read_bytes())
+    except OSError:
+        return None
+
+
+def parse_stage_record(data: bytes) -> dict | None:
+    """`_read_stage_record` of a record's bytes."""
+    try:
+        info = json.loads(data.decode("utf-8"), parse_constant=_reject_constant)
+    except (UnicodeDecodeError, ValueError):  # JSONDecodeError is a ValueError
         return None
     if not isinstance(info, dict) or not {"kind", "key", "wall_s"} <= set(info):
         return None
@@ -503,14 +517,18 @@ def _stage(
         aside = root / f".{kind}-{key}.corrupt-{uuid.uuid4().hex[:8]}"
         final.rename(aside)
     # A bed bundled with the package (`_states`) is restored rather than recomputed, if it
-    # passes the same check a cached stage does; this holds for earlier deck versions too,
-    # and under `lookup_only`: unpacking computes nothing, so a plan prices such a bed at 0.
-    if kind in BED_KINDS:
+    # passes the same check a cached stage does; this holds for earlier deck versions too.
+    # A look-up (an export) leaves the cache as it is; a plan's pricing only reads the record.
+    if kind in BED_KINDS and not _LOOKUP_ONLY.get():
         restored = restore_state(kind, key, root, record)
         if restored is not None:
             info, problem = check_stage(restored, record)
             if problem is None:
                 return Stage(kind, key, restored, info)
+    elif kind in BED_KINDS and _PEEK_STATES.get():
+        info = peek_state(kind, key, record)
+        if info is not None:
+            return Stage(kind, key, final, info)
     if _LOOKUP_ONLY.get():
         raise StageMissing(
             f"{kind}-{key}",

@@ -247,7 +247,8 @@ def price_tasks(
                 continue
             seen.add(c.node_id)
             try:
-                with lookup_only():
+                # A bed whose state is bundled would be restored, not computed: free.
+                with lookup_only(bundled_states=True):
                     run_serial(c, memo, root)
                 continue
             except (StageMissing, DemError):

@@ -36,14 +36,17 @@ def test_a_bundled_bed_is_restored_whole_and_checked(tiny_earth_bed, tmp_path, m
         assert (got.path / name).read_bytes() == (stage.path / name).read_bytes()
     # Nothing of the unpacking is left beside it.
     assert sorted(p.name for p in root.iterdir()) == [stage.path.name]
-    # Under lookup_only (a plan, an export) too: unpacking computes nothing, so a plan finds
-    # the bed and prices it at 0; without a bundled state the stage is missing.
-    other = tmp_path / "plan-cache"
-    with lookup_only():
-        assert dem.settle_bed(bed, num, g=9.81, root=other).info == stage.info
-    monkeypatch.setattr(_states, "STATES_DIR", tmp_path / "no-states")
+    # A look-up (an export) restores nothing and leaves the cache as it is; a plan's pricing
+    # finds the bed from its bundled record (a run would restore it), writing nothing.
+    other = tmp_path / "export-cache"
     with lookup_only(), pytest.raises(StageMissing):
-        dem.settle_bed(bed, num, g=9.81, root=tmp_path / "empty")
+        dem.settle_bed(bed, num, g=9.81, root=other)
+    with lookup_only(bundled_states=True):
+        assert dem.settle_bed(bed, num, g=9.81, root=other).info == stage.info
+    assert not other.exists()
+    monkeypatch.setattr(_states, "STATES_DIR", tmp_path / "no-states")
+    with lookup_only(bundled_states=True), pytest.raises(StageMissing):
+        dem.settle_bed(bed, num, g=9.81, root=other)
 
 
 def test_a_damaged_state_is_discarded(tiny_earth_bed, tmp_path):
@@ -59,6 +62,18 @@ def test_a_damaged_state_is_discarded(tiny_earth_bed, tmp_path):
             info.size = len(data)
             tar.addfile(info, io.BytesIO(data))
     record = {k: stage.info[k] for k in stage.info["hashed"]}
+    # A plan reads only the record, which is intact here; a record edited by hand breaks
+    # its seal and is refused there too.
+    assert _states.peek_state(stage.kind, stage.key, record, states) == stage.info
+    edited = members["stage.json"].replace(b'"wall_s": ', b'"wall_s": 1', 1)
+    assert edited != members["stage.json"]
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    with tarfile.open(broken / archive.name, "w:gz") as tar:
+        info = tarfile.TarInfo("stage.json")
+        info.size = len(edited)
+        tar.addfile(info, io.BytesIO(edited))
+    assert _states.peek_state(stage.kind, stage.key, record, broken) is None
     root = tmp_path / "cache"
     root.mkdir()
     assert _states.restore_state(stage.kind, stage.key, root, record, states) is None
