@@ -43,7 +43,7 @@ from pathlib import Path
 from . import _decks as D
 from ._engine import DemError, _last_step, run_deck
 from ._params import as_record, check_ranks, stable_hash
-from ._states import BED_KINDS, peek_state, restore_state
+from ._states import BED_KINDS, restore_state
 
 __all__ = [
     "Stage",
@@ -75,7 +75,11 @@ _LOCK = ".lock"
 _STOPPED = "stopped.json"
 
 _LOOKUP_ONLY = contextvars.ContextVar("drft_dem_lookup_only", default=False)
-_PEEK_STATES = contextvars.ContextVar("drft_dem_peek_states", default=False)
+#: Under `lookup_only(bundled_states=...)`: the folder bundled beds are restored into
+#: instead of the cache (None: they are not restored).
+_PEEK_STATES: contextvars.ContextVar[Path | None] = contextvars.ContextVar(
+    "drft_dem_peek_states", default=None
+)
 
 
 def _failed_reason(folder: Path) -> str | None:
@@ -158,11 +162,11 @@ def current_ranks() -> int:
 
 
 @contextlib.contextmanager
-def lookup_only(*, bundled_states: bool = False):
+def lookup_only(*, bundled_states: Path | None = None):
     """Within this block stages are only looked up in the cache, never computed, and the
-    cache is left as it is. `bundled_states=True` (a plan's pricing): a bed the cache lacks
-    but whose state is bundled (`_states`) is found as a stage of its record (its folder
-    not written), since a run would restore it rather than compute it."""
+    cache is left as it is. `bundled_states` (a plan's pricing: a folder of its own): a bed
+    the cache lacks but whose state is bundled (`_states`) is restored there and found, since
+    a run would restore it rather than compute it (the stages after it read its files)."""
     token = _LOOKUP_ONLY.set(True)
     peek = _PEEK_STATES.set(bundled_states)
     try:
@@ -525,10 +529,13 @@ def _stage(
             info, problem = check_stage(restored, record)
             if problem is None:
                 return Stage(kind, key, restored, info)
-    elif kind in BED_KINDS and _PEEK_STATES.get():
-        info = peek_state(kind, key, record)
-        if info is not None:
-            return Stage(kind, key, final, info)
+    elif kind in BED_KINDS and _PEEK_STATES.get() is not None:
+        aside = _PEEK_STATES.get() / f"{kind}-{key}"
+        restored = aside if aside.is_dir() else restore_state(kind, key, _PEEK_STATES.get(), record)
+        if restored is not None:
+            info, problem = check_stage(restored, record)
+            if problem is None:
+                return Stage(kind, key, restored, info)
     if _LOOKUP_ONLY.get():
         raise StageMissing(
             f"{kind}-{key}",

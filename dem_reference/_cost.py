@@ -14,6 +14,7 @@ atoms are the grains and the pad's member discs.
 from __future__ import annotations
 
 import math
+import tempfile
 from collections.abc import Collection, Sequence
 from pathlib import Path
 
@@ -222,7 +223,13 @@ def price_tasks(
         (missing stages priced with this task), `core_hours` [h], `cumulative_core_hours`
         [h], `basis` (what the price of its own stage rests on).
     """
-    model = measure_cost(data_dir, root)
+    with tempfile.TemporaryDirectory(prefix="drft-states-") as states:
+        return _price_tasks(tasks, root, measure_cost(data_dir, root), bundled, Path(states))
+
+
+def _price_tasks(
+    tasks: Sequence[tuple[str, StageCall]], root: Path | None, model, bundled: Collection[str], states: Path
+) -> pd.DataFrame:
     memo: dict = {}
     seen: set[str] = set()
     rows = []
@@ -248,7 +255,7 @@ def price_tasks(
             seen.add(c.node_id)
             try:
                 # A bed whose state is bundled would be restored, not computed: free.
-                with lookup_only(bundled_states=True):
+                with lookup_only(bundled_states=states):
                     run_serial(c, memo, root)
                 continue
             except (StageMissing, DemError):
@@ -296,8 +303,6 @@ def price_missing(tasks: Sequence[tuple[str, StageCall]], provenance: dict) -> p
         reason: empty when the task was never run, `<stage> failed: <error>` for a run
         that stopped, or a damaged stage).
     """
-    import tempfile
-
     reasons = dict(_split_missing(e) for e in provenance.get("missing", []) if isinstance(e, str))
     todo = [(label, call) for label, call in tasks if label in reasons]
     if not todo:

@@ -26,7 +26,7 @@ from pathlib import Path
 
 from drft._errors import ParameterError
 
-__all__ = ["BED_KINDS", "STATES_DIR", "bundle_state", "bundled_states", "peek_state", "restore_state"]
+__all__ = ["BED_KINDS", "STATES_DIR", "bundle_state", "bundled_states", "restore_state"]
 
 #: Where the bundled states are (`<kind>-<key>.tar.gz`).
 STATES_DIR = Path(__file__).parent / "data" / "states"
@@ -94,37 +94,6 @@ def bundle_state(folder: Path, states: Path | None = None) -> Path:
     finally:
         tmp.unlink(missing_ok=True)
     return target
-
-
-def peek_state(kind: str, key: str, record: dict, states: Path | None = None) -> dict | None:
-    """The record (`stage.json`) of stage `<kind>-<key>`'s bundled state, read from its
-    archive without unpacking it, if it is the record of that stage: its parameters (the
-    keys of `record`) hash to `key` and its seal holds. None when no state is bundled or
-    its record fails. Files are checked only when the state is restored (`restore_state`)."""
-    from ._cache import _seal, parse_stage_record
-    from ._params import stable_hash
-
-    archive = (Path(states) if states is not None else STATES_DIR) / f"{kind}-{key}{_SUFFIX}"
-    if not archive.is_file():
-        return None
-    try:
-        with tarfile.open(archive, "r:gz") as tar:
-            member = tar.getmember("stage.json")
-            src = tar.extractfile(member) if member.isfile() else None
-            if src is None:
-                return None
-            data = src.read()
-    except (OSError, KeyError, tarfile.TarError, EOFError):
-        return None
-    info = parse_stage_record(data)
-    if info is None or info.get("kind") != kind or info.get("key") != key or "seal" not in info:
-        return None
-    if info["seal"] != _seal(info) or any(k not in info for k in record):
-        return None
-    try:
-        return info if stable_hash({k: info[k] for k in record}) == key else None
-    except (TypeError, ValueError):
-        return None
 
 
 def restore_state(kind: str, key: str, root: Path, record: dict, states: Path | None = None) -> Path | None:

@@ -102,6 +102,18 @@ def seeded_cache(tiny_earth_bed):
 
 
 @pytest.fixture(autouse=True)
+def _no_bundled_states(request, monkeypatch, tmp_path_factory):
+    """A test computes every stage it asks for (its decks, its fake LAMMPS): the bundled bed
+    states (`dem_reference._states`), which a run restores instead of computing, are out of
+    its reach unless it is marked `bundled_states`."""
+    if request.node.get_closest_marker("bundled_states") is not None:
+        return
+    from dem_reference import _states
+
+    monkeypatch.setattr(_states, "STATES_DIR", tmp_path_factory.getbasetemp() / "no-bundled-states")
+
+
+@pytest.fixture(autouse=True)
 def _x64():
     assert jax.config.jax_enable_x64
     yield

@@ -11,7 +11,7 @@ from dem_reference import _states
 from dem_reference._cache import StageMissing, lookup_only
 from drft import ParameterError
 
-pytestmark = pytest.mark.dem
+pytestmark = [pytest.mark.dem, pytest.mark.bundled_states]
 
 
 def _no_lammps(*args, **kwargs):
@@ -37,15 +37,16 @@ def test_a_bundled_bed_is_restored_whole_and_checked(tiny_earth_bed, tmp_path, m
     # Nothing of the unpacking is left beside it.
     assert sorted(p.name for p in root.iterdir()) == [stage.path.name]
     # A look-up (an export) restores nothing and leaves the cache as it is; a plan's pricing
-    # finds the bed from its bundled record (a run would restore it), writing nothing.
-    other = tmp_path / "export-cache"
+    # restores the bed into a folder of its own (a run would restore it; what follows reads
+    # its files), never into the cache.
+    other, aside = tmp_path / "export-cache", tmp_path / "pricing"
     with lookup_only(), pytest.raises(StageMissing):
         dem.settle_bed(bed, num, g=9.81, root=other)
-    with lookup_only(bundled_states=True):
-        assert dem.settle_bed(bed, num, g=9.81, root=other).info == stage.info
-    assert not other.exists()
+    with lookup_only(bundled_states=aside):
+        found = dem.settle_bed(bed, num, g=9.81, root=other)
+    assert found.info == stage.info and found.path == aside / stage.path.name and not other.exists()
     monkeypatch.setattr(_states, "STATES_DIR", tmp_path / "no-states")
-    with lookup_only(bundled_states=True), pytest.raises(StageMissing):
+    with lookup_only(bundled_states=tmp_path / "pricing-2"), pytest.raises(StageMissing):
         dem.settle_bed(bed, num, g=9.81, root=other)
 
 
@@ -62,18 +63,6 @@ def test_a_damaged_state_is_discarded(tiny_earth_bed, tmp_path):
             info.size = len(data)
             tar.addfile(info, io.BytesIO(data))
     record = {k: stage.info[k] for k in stage.info["hashed"]}
-    # A plan reads only the record, which is intact here; a record edited by hand breaks
-    # its seal and is refused there too.
-    assert _states.peek_state(stage.kind, stage.key, record, states) == stage.info
-    edited = members["stage.json"].replace(b'"wall_s": ', b'"wall_s": 1', 1)
-    assert edited != members["stage.json"]
-    broken = tmp_path / "broken"
-    broken.mkdir()
-    with tarfile.open(broken / archive.name, "w:gz") as tar:
-        info = tarfile.TarInfo("stage.json")
-        info.size = len(edited)
-        tar.addfile(info, io.BytesIO(edited))
-    assert _states.peek_state(stage.kind, stage.key, record, broken) is None
     root = tmp_path / "cache"
     root.mkdir()
     assert _states.restore_state(stage.kind, stage.key, root, record, states) is None
@@ -105,3 +94,31 @@ def test_the_command_bundles_named_beds_and_refuses_anything_else(tiny_earth_bed
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "Traceback" not in err
     assert "stage" in err and bad in err and "settle" in err
+
+
+def test_the_bundled_states_are_sound(tmp_path):
+    """Every state bundled with the package restores whole and passes the stage check (its
+    parameters hash to its key, its seal, every file's sha256), so a fresh cache can use it."""
+    from dem_reference._cache import check_stage
+
+    names = dem.bundled_states()
+    assert names and all(n.split("-", 1)[0] in _states.BED_KINDS for n in names)
+    for name in names:
+        kind, key = name.split("-", 1)
+        info, problem = check_stage_from_archive(name, tmp_path)
+        assert problem is None, (name, problem)
+        got = _states.restore_state(kind, key, tmp_path / "cache", {k: info[k] for k in info["hashed"]})
+        assert got == tmp_path / "cache" / name
+        assert check_stage(got)[1] is None
+
+
+def check_stage_from_archive(name, tmp_path):
+    from dem_reference._cache import check_stage
+
+    folder = tmp_path / "unpacked" / name
+    folder.mkdir(parents=True)
+    with tarfile.open(_states.STATES_DIR / f"{name}.tar.gz", "r:gz") as tar:
+        for m in tar.getmembers():
+            assert m.isfile() and "/" not in m.name
+            (folder / m.name).write_bytes(tar.extractfile(m).read())
+    return check_stage(folder)
