@@ -26,6 +26,7 @@ __all__ = [
     "FLOOR_SERIES",
     "MIN_STEP_PAIRS",
     "REFERENCE_SERIES",
+    "ROUNDOFF_FLOOR",
     "STEP_RATIO_MAX",
     "STEP_SERIES",
     "convergence_markdown",
@@ -149,6 +150,10 @@ def step_convergence(obs: pd.DataFrame, series: str = "dt2", reference: str | No
         )
     return pd.DataFrame(rows)
 
+
+#: A floor below this [a] in depth and distance is the twins agreeing to round-off (the
+#: Bond-matched cases), not a chaos floor.
+ROUNDOFF_FLOOR = 1e-2
 
 #: Pairs a regime needs for its time-step test to count (the issue's "at least 4 release points").
 MIN_STEP_PAIRS = 4
@@ -366,8 +371,19 @@ def convergence_markdown(
     tests = done[done["step_tested"]]
     sentence = (
         f"{int(tests['within'].sum())} of {len(tests)} computed cells lie within their floor in depth, distance "
-        f"and outcomes; {int(done['failed'].sum())} runs failed their audit"
+        "and outcomes"
     )
+    if len(tests):
+        # Bond-matched twins are one computation in scaled units: they agree to round-off, so
+        # their floor holds no chaos and any change of the step exceeds it.
+        exact = tests[(tests["depth_floor"] < ROUNDOFF_FLOOR) & (tests["distance_floor"] < ROUNDOFF_FLOOR)]
+        if len(exact):
+            sentence += (
+                f"; in {len(exact)} of them the twins agree to round-off (floor below {ROUNDOFF_FLOOR:g} a), so the "
+                "floor holds no chaos and their numbers are the step's effect itself: depth up to "
+                f"{_num(float(exact['depth'].max()))} a, distance up to {_num(float(exact['distance'].max()))} a"
+            )
+    sentence += f"; {int(done['failed'].sum())} runs failed their audit"
     if len(tests) < len(done):
         untested = done[~done["step_tested"]]
         sentence += (

@@ -316,3 +316,25 @@ def test_the_reports_opening_counts_only_halved_steps():
     k = len([c for c in OBSERVABLES if c in rows[0]]) + 1
     assert f"keeps {k} of {k} compared quantities" in line and "outside it: none" in line
     assert "1 cells ran at the reference step and are no test" in line
+
+
+def test_a_floor_at_round_off_is_named_and_the_step_effect_given():
+    """Bond-matched twins agree to round-off (one computation in scaled units): such a floor
+    holds no chaos, and the summary says so, giving the step's effect itself."""
+
+    def cell(series, arm, gravity, depths, distances, dt):
+        return [
+            {**r, "bennu_gamma_s": 0.1, "dt": dt} for r in _cell(series, arm, gravity, depths, distances, FS)
+        ]
+
+    rows = [
+        *cell("main", "earth", "earth", (0.5,) * 4, (5.0,) * 4, 2e-7),
+        *cell("main", "A0", "moon", (0.5,) * 4, (5.0,) * 4, 6e-7),
+        *cell("dt2", "earth", "earth", (0.5, 0.6, 0.5, 0.5), (5.0, 5.0, 8.5, 5.0), 1e-7),
+    ]
+    text = convergence_markdown(pd.DataFrame(rows))
+    assert (
+        "0 of 1 computed cells lie within their floor in depth, distance and outcomes; in 1 of them the twins "
+        "agree to round-off (floor below 0.01 a), so the floor holds no chaos and their numbers are the step's "
+        "effect itself: depth up to 0.10 a, distance up to 3.50 a; 0 runs failed their audit" in text
+    )
