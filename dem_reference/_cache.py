@@ -77,8 +77,8 @@ _STOPPED = "stopped.json"
 _LOOKUP_ONLY = contextvars.ContextVar("drft_dem_lookup_only", default=False)
 #: Under `lookup_only(bundled_states=...)`: the folder bundled beds are restored into
 #: instead of the cache (None: they are not restored).
-_PEEK_STATES: contextvars.ContextVar[Path | None] = contextvars.ContextVar(
-    "drft_dem_peek_states", default=None
+_PRICING_STATES: contextvars.ContextVar[Path | None] = contextvars.ContextVar(
+    "drft_dem_pricing_states", default=None
 )
 
 
@@ -168,11 +168,11 @@ def lookup_only(*, bundled_states: Path | None = None):
     the cache lacks but whose state is bundled (`_states`) is restored there and found, since
     a run would restore it rather than compute it (the stages after it read its files)."""
     token = _LOOKUP_ONLY.set(True)
-    peek = _PEEK_STATES.set(bundled_states)
+    pricing = _PRICING_STATES.set(bundled_states)
     try:
         yield
     finally:
-        _PEEK_STATES.reset(peek)
+        _PRICING_STATES.reset(pricing)
         _LOOKUP_ONLY.reset(token)
 
 
@@ -236,16 +236,8 @@ def _read_stage_record(done: Path) -> dict | None:
     """The stage record, or None when it is truncated, not strict JSON, lacks its keys or
     has a wall time that is not a finite number of seconds."""
     try:
-        return parse_stage_record(done.read_bytes())
-    except OSError:
-        return None
-
-
-def parse_stage_record(data: bytes) -> dict | None:
-    """`_read_stage_record` of a record's bytes."""
-    try:
-        info = json.loads(data.decode("utf-8"), parse_constant=_reject_constant)
-    except (UnicodeDecodeError, ValueError):  # JSONDecodeError is a ValueError
+        info = json.loads(done.read_text(encoding="utf-8"), parse_constant=_reject_constant)
+    except (OSError, UnicodeDecodeError, ValueError):  # JSONDecodeError is a ValueError
         return None
     if not isinstance(info, dict) or not {"kind", "key", "wall_s"} <= set(info):
         return None
@@ -522,16 +514,17 @@ def _stage(
         final.rename(aside)
     # A bed bundled with the package (`_states`) is restored rather than recomputed, if it
     # passes the same check a cached stage does; this holds for earlier deck versions too.
-    # A look-up (an export) leaves the cache as it is; a plan's pricing only reads the record.
+    # A look-up (an export) leaves the cache as it is; a plan's pricing restores the bed into
+    # a folder of its own, since the stages after it read its files.
     if kind in BED_KINDS and not _LOOKUP_ONLY.get():
         restored = restore_state(kind, key, root, record)
         if restored is not None:
             info, problem = check_stage(restored, record)
             if problem is None:
                 return Stage(kind, key, restored, info)
-    elif kind in BED_KINDS and _PEEK_STATES.get() is not None:
-        aside = _PEEK_STATES.get() / f"{kind}-{key}"
-        restored = aside if aside.is_dir() else restore_state(kind, key, _PEEK_STATES.get(), record)
+    elif kind in BED_KINDS and _PRICING_STATES.get() is not None:
+        aside = _PRICING_STATES.get() / f"{kind}-{key}"
+        restored = aside if aside.is_dir() else restore_state(kind, key, _PRICING_STATES.get(), record)
         if restored is not None:
             info, problem = check_stage(restored, record)
             if problem is None:

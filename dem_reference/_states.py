@@ -1,9 +1,9 @@
 """Bundled bed states: finished bed stages shipped with the package, restored into a cache
 that lacks them instead of being recomputed.
 
-A bed at the paper's stiffness at Bennu relaxes for about 31 million steps (1.5 core-hours
-on one core here) before any impact can start from it, and a stage cache does not survive a
-fresh machine. Such beds are bundled whole: `STATES_DIR/<kind>-<key>.tar.gz` holds the
+A bed at the paper's stiffness at Bennu relaxes for about 31 million steps (half an hour to
+an hour on one core here) before any impact can start from it, and a stage cache does not
+survive a fresh machine. Such beds are bundled whole: `STATES_DIR/<kind>-<key>.tar.gz` holds the
 stage's folder as the cache keeps it (the LAMMPS restart and data files, the deck, the log
 and `stage.json` with its parameters, checksums and seal). When a stage is missing from the
 cache, `_cache._stage` restores its bundled state, if there is one, and uses it only if it
