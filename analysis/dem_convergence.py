@@ -383,6 +383,12 @@ def convergence_markdown(
                 "floor holds no chaos and their numbers are the step's effect itself: depth up to "
                 f"{_num(float(exact['depth'].max()))} a, distance up to {_num(float(exact['distance'].max()))} a"
             )
+    flipped = tests[tests["changed"] > 0] if len(tests) else tests
+    if len(flipped):
+        sentence += "; outcomes changed by the step or the bed: " + ", ".join(
+            f"{r.series} {r.arm} {r.gravity} {'inf' if r.bennu_gamma_s == 0 else 'matched'} {r.changed} of {r.n}"
+            for r in flipped.itertuples()
+        )
     sentence += f"; {int(done['failed'].sum())} runs failed their audit"
     if len(tests) < len(done):
         untested = done[~done["step_tested"]]

@@ -115,8 +115,8 @@ def test_the_summary_judges_each_cell_on_depth_distance_and_outcomes_against_its
     )
     assert "| dt2 (main) | A0 | moon | inf | | 0 (0) | not computed |" in text
     assert lines[-1] == (
-        "1 of 3 computed cells lie within their floor in depth, distance and outcomes; 1 runs failed their "
-        "audit; not computed: dt2 A0 moon inf."
+        "1 of 3 computed cells lie within their floor in depth, distance and outcomes; outcomes changed by the "
+        "step or the bed: dt2 A0 bennu inf 2 of 4; 1 runs failed their audit; not computed: dt2 A0 moon inf."
     )
     # Without a convergence series or a plan, nothing to summarise.
     assert convergence_summary(obs[obs["series"] == "main"]).empty
