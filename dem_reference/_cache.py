@@ -512,23 +512,15 @@ def _stage(
             raise StageMissing(f"{kind}-{key}", problem)
         aside = root / f".{kind}-{key}.corrupt-{uuid.uuid4().hex[:8]}"
         final.rename(aside)
-    # A bed bundled with the package (`_states`) is restored rather than recomputed, if it
-    # passes the same check a cached stage does; this holds for earlier deck versions too.
-    # A look-up (an export) leaves the cache as it is; a plan's pricing restores the bed into
-    # a folder of its own, since the stages after it read its files.
-    if kind in BED_KINDS and not _LOOKUP_ONLY.get():
-        restored = restore_state(kind, key, root, record)
-        if restored is not None:
-            info, problem = check_stage(restored, record)
-            if problem is None:
-                return Stage(kind, key, restored, info)
-    elif kind in BED_KINDS and _PRICING_STATES.get() is not None:
-        aside = _PRICING_STATES.get() / f"{kind}-{key}"
-        restored = aside if aside.is_dir() else restore_state(kind, key, _PRICING_STATES.get(), record)
-        if restored is not None:
-            info, problem = check_stage(restored, record)
-            if problem is None:
-                return Stage(kind, key, restored, info)
+    # A bed bundled with the package (`_states`) is restored rather than recomputed, once it
+    # passes the check a cached stage passes; this holds for earlier deck versions too. A
+    # look-up (an export) leaves the cache as it is; a plan's pricing restores the bed into a
+    # folder of its own, since the stages after it read its files.
+    into = _PRICING_STATES.get() if _LOOKUP_ONLY.get() else root
+    if kind in BED_KINDS and into is not None:
+        found = restore_state(kind, key, into, record)
+        if found is not None:
+            return Stage(kind, key, *found)
     if _LOOKUP_ONLY.get():
         raise StageMissing(
             f"{kind}-{key}",

@@ -96,15 +96,17 @@ def bundle_state(folder: Path, states: Path | None = None) -> Path:
     return target
 
 
-def restore_state(kind: str, key: str, root: Path, record: dict, states: Path | None = None) -> Path | None:
+def restore_state(
+    kind: str, key: str, root: Path, record: dict, states: Path | None = None
+) -> tuple[Path, dict] | None:
     """Restore the bundled state of stage `<kind>-<key>` into the cache `root`, if one is
     bundled and it passes `check_stage` against `record` (the parameters the caller hashes).
 
     The archive is unpacked into a private folder of `root` (made if missing; flat files
     only: no paths, links or devices) and renamed into place once checked, so the cache
-    never holds a part of it. Returns the stage's folder, or None: no state bundled, the
-    state failed its check (it is then discarded, and the caller computes the stage), or
-    the cache cannot be written (the caller's own write then says why).
+    never holds a part of it. Returns (the stage's folder, its checked record), or None: no
+    state bundled, the state failed its check (it is then discarded, and the caller computes
+    the stage), or the cache cannot be written (the caller's own write then says why).
     """
     from ._cache import check_stage
 
@@ -112,9 +114,13 @@ def restore_state(kind: str, key: str, root: Path, record: dict, states: Path | 
     if not archive.is_file():
         return None
     root = Path(root)
+    final = root / f"{kind}-{key}"
+    if final.is_dir():
+        # Restored before (a plan prices many tasks from one bed) or by another process.
+        info, problem = check_stage(final, record)
+        return (final, info) if problem is None else None
     work = root / f".{kind}-{key}.restore-{uuid.uuid4().hex[:8]}"
     folder = work / f"{kind}-{key}"
-    final = root / f"{kind}-{key}"
     try:
         folder.mkdir(parents=True)
         with tarfile.open(archive, "r:gz") as tar:
@@ -132,9 +138,10 @@ def restore_state(kind: str, key: str, root: Path, record: dict, states: Path | 
         try:
             folder.rename(final)
         except OSError:
-            # Another process put the stage in place meanwhile: theirs counts.
-            return final if final.is_dir() else None
-        return final
+            # Another process put the stage in place meanwhile: theirs counts, if sound.
+            info, problem = check_stage(final, record)
+            return (final, info) if problem is None else None
+        return final, info
     except (OSError, tarfile.TarError, EOFError):
         return None
     finally:

@@ -107,8 +107,10 @@ def test_the_bundled_states_are_sound(tmp_path):
         kind, key = name.split("-", 1)
         info, problem = check_stage_from_archive(name, tmp_path)
         assert problem is None, (name, problem)
-        got = _states.restore_state(kind, key, tmp_path / "cache", {k: info[k] for k in info["hashed"]})
-        assert got == tmp_path / "cache" / name
+        got, record = _states.restore_state(
+            kind, key, tmp_path / "cache", {k: info[k] for k in info["hashed"]}
+        )
+        assert got == tmp_path / "cache" / name and record == info
         assert check_stage(got)[1] is None
 
 
